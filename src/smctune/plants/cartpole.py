@@ -20,7 +20,7 @@ class CartPoleParams:
     m_pole: float = 0.1  # kg
     l: float = 0.5  # pivot to centre of mass, m
     g: float = 9.81  # m/s^2
-    I: float | None = None  # pole inertia about its centre of mass, kg m^2  # noqa: E741
+    I: float | None = None  # pole inertia about its centre of mass, kg m^2
 
     @property
     def pole_inertia(self):
