@@ -77,10 +77,11 @@ def check_state(z, b_ratio_min, n, is_angle, is_rail, limits: Limits, singular_t
     q = z[:, 0 : 2 * n : 2]
     code[np.abs(q[:, is_rail]).max(axis=1, initial=0.0) > limits.rail_limit] = st.RAIL
     code[np.abs(q[:, is_angle]).max(axis=1, initial=0.0) > limits.angle_limit] = st.ANGLE
-    code[~(b_ratio_min >= singular_tol)] = st.SINGULAR  # NaN ratio is singular too
     bad = ~np.isfinite(z[:, : 2 * n + 1]).all(axis=1)
     bad |= (np.abs(z[:, : 2 * n + 1]) > limits.diverge_limit).any(axis=1)
     code[bad] = st.DIVERGED
+    # A singular B is the cause of whatever else went wrong in that step.
+    code[~(b_ratio_min >= singular_tol)] = st.SINGULAR  # NaN ratio is singular too
     return code
 
 
@@ -151,11 +152,11 @@ def simulate(
         def rhs(zz, tt, j, g_a=g_a, p_a=p_a, cr0_a=cr0_a, s_a=s_a):
             return closed_loop(plant, zz, tt, D[s_a, j], g_a, cr0_a, p_a, options)
 
-        k1, s1, r1 = rhs(za, t, 2 * k)
-        k2, _, r2 = rhs(za + 0.5 * dt * k1, t + 0.5 * dt, 2 * k + 1)
-        k3, _, r3 = rhs(za + 0.5 * dt * k2, t + 0.5 * dt, 2 * k + 1)
-        k4, _, r4 = rhs(za + dt * k3, t + dt, 2 * k + 2)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # failing elements are caught by check_state
+            k1, s1, r1 = rhs(za, t, 2 * k)
+            k2, _, r2 = rhs(za + 0.5 * dt * k1, t + 0.5 * dt, 2 * k + 1)
+            k3, _, r3 = rhs(za + 0.5 * dt * k2, t + 0.5 * dt, 2 * k + 1)
+            k4, _, r4 = rhs(za + dt * k3, t + dt, 2 * k + 2)
             z_new = za + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             ratio = np.fmin(np.fmin(r1, r2), np.fmin(r3, r4))
             ratio = np.where(np.isnan(r1 + r2 + r3 + r4), np.nan, ratio)

@@ -1,0 +1,105 @@
+"""``tune simulate``: evaluate gain sets under a config's scenarios and say what happens."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from smctune import config as config_mod
+from smctune import evaluation, gains, linear
+from smctune import status as st
+from smctune.errors import UserError
+from smctune.io import write_parquet
+
+
+def _candidates(args, cfg, names) -> pd.DataFrame:
+    if args.gain_set:
+        return gains.from_gain_set(cfg, args.gain_set, names)
+    if args.gains:
+        return gains.read_gain_file(args.gains, names)
+    raise UserError("tune simulate: give --gain-set NAME, --gains FILE or --run RUN_DIR")
+
+
+def results_frame(setup, table: pd.DataFrame) -> pd.DataFrame:
+    """Gains plus aggregated metrics, status names and zero-dynamics stability per row."""
+    res = evaluation.evaluate(setup, table.to_numpy())
+    out = table.copy()
+    for name in setup.metric_names:
+        out[name] = res[name]
+    out["status"] = st.names(res["status"])
+    out["t_fail"] = res["t_fail"]
+    n2 = 2 * setup.plant.n
+    out["zero_dyn_max_re"] = [
+        linear.zero_dynamics_poles(setup.plant, row[:n2], row[n2]).real.max()
+        for row in table.to_numpy()
+    ]
+    return out
+
+
+def trajectory_frame(setup, table: pd.DataFrame) -> pd.DataFrame:
+    """Full trajectories (long format) of every row under every scenario."""
+    res = evaluation.simulate(setup, table.to_numpy(), record=True)
+    tr = res.trajectory
+    P, S, T = tr["u"].shape
+    coords = setup.plant.coordinates
+    frames = []
+    for p in range(P):
+        for s in range(S):
+            cols = {"candidate": table.index[p], "scenario": s, "t": tr["t"]}
+            for i, c in enumerate(coords):
+                cols[c] = tr["x"][p, s, :, 2 * i]
+                cols[f"d{c}"] = tr["x"][p, s, :, 2 * i + 1]
+            cols |= {"u": tr["u"][p, s], "vhat": tr["vhat"][p, s], "s": tr["s"][p, s]}
+            for i, c in enumerate(coords):
+                cols[f"disturbance_{c}"] = tr["d"][s, :, i]
+            frames.append(pd.DataFrame(cols))
+    return pd.concat(frames, ignore_index=True)
+
+
+def print_table(frame: pd.DataFrame, setup) -> None:
+    """A readable summary of :func:`results_frame` output."""
+    show = ["status", "t_fail", *setup.objectives, "itau", "umax", "tv_u"]
+    show += ["settling_time", "final_error", "zero_dyn_max_re"]
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(frame[show].to_string(float_format=lambda v: f"{v:.4g}"))
+    bad = sorted(set(frame["status"]) - {"ok"})
+    for name in bad:
+        print(f"  {name}: {st.MEANINGS[name]}")
+    unstable = frame.index[frame["zero_dyn_max_re"] > 0]
+    if len(unstable):
+        print(
+            "  zero_dyn_max_re > 0: the linearised loop on s = 0 is unstable for "
+            + ", ".join(map(str, unstable))
+            + " (these gains cannot stabilise this model near upright)"
+        )
+
+
+def run_simulate(args) -> int:
+    """Run ``tune simulate`` with parsed arguments; returns the exit code."""
+    if args.run:
+        from smctune.commands.pick import load_pick
+
+        cfg, table = load_pick(args.run, args.pick, args.set)
+    else:
+        if not args.config:
+            raise UserError("tune simulate: give --config FILE or --run RUN_DIR")
+        cfg = config_mod.load(args.config, args.set)
+        table = None
+    setup = evaluation.make_setup(cfg)
+    if table is None:
+        table = _candidates(args, cfg, setup.gain_names)
+    frame = results_frame(setup, table)
+    sc = setup.scenarios
+    print(
+        f"{setup.plant.name}: {len(frame)} gain set(s) x {sc.count} scenario(s), "
+        f"T = {sc.t_final:g} s, dt = {sc.dt:g} s, disturbance = {cfg.scenario.disturbance.kind}, "
+        f"measurement = {cfg.controller.measurement}, engine = {setup.engine}"
+    )
+    print_table(frame, setup)
+    if args.out:
+        write_parquet(frame.rename_axis("name").reset_index(), args.out)
+        print(f"metrics written to {args.out}")
+    if args.trajectory:
+        write_parquet(trajectory_frame(setup, table), args.trajectory)
+        print(f"trajectories written to {args.trajectory}")
+    return 0

@@ -1,0 +1,332 @@
+"""Configuration: TOML files validated once, at load, into frozen models.
+
+Every error is one line naming the file and the key path, e.g.
+``configs/x.toml: algorithm.population: Input should be greater than 0 (got -3)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from smctune.controller import gain_names
+from smctune.errors import UserError
+from smctune.plants import PLANTS
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Fraction = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+PAPER_X0 = (math.pi / 6, 0.0, math.pi / 9, 0.0, 0.0, 0.0)
+
+
+class Section(BaseModel):
+    """A config table: unknown keys are errors, models are frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class PlantConfig(Section):
+    """``[plant]``: the plant's registry name and its physical parameters (SI units)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+    name: str = "dipc"
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, v):
+        if v not in PLANTS:
+            raise ValueError(f"unknown plant {v!r}; expected one of {sorted(PLANTS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _params(self):
+        fields = {f.name for f in dataclasses.fields(PLANTS[self.name].Params)}
+        for key, value in (self.model_extra or {}).items():
+            if key not in fields:
+                raise _at(key, f"unknown parameter of {self.name!r}; expected {sorted(fields)}")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise _at(key, f"must be a number (got {value!r})")
+            if not (math.isfinite(value) and value > 0):
+                raise _at(key, f"must be finite and > 0 (got {value!r})")
+        return self
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The physical parameters given in the file (the rest take plant defaults)."""
+        return {k: float(v) for k, v in (self.model_extra or {}).items()}
+
+    def build(self):
+        """The plant object."""
+        cls = PLANTS[self.name]
+        return cls(cls.Params(**self.params))
+
+
+class DisturbanceConfig(Section):
+    """``[scenario.disturbance]``: d_i = offset_i + amplitude_i p_i(t)."""
+
+    kind: Literal["none", "constant", "smooth", "held"] = "smooth"
+    seed: Annotated[int, Field(ge=0)] = 0
+    offset: list[FiniteFloat] | None = None
+    amplitude: list[FiniteFloat] | None = None
+    knot_interval: PositiveFloat = 0.5
+    hold_interval: PositiveFloat = 0.5
+
+
+class ScenarioConfig(Section):
+    """``[scenario]``: initial state, horizon, step, scenario count and failure limits."""
+
+    x0: list[FiniteFloat] = list(PAPER_X0)
+    t_final: PositiveFloat = 10.0
+    dt: PositiveFloat = 1e-3
+    count: Annotated[int, Field(gt=0)] = 1
+    angle_limit: PositiveFloat = math.pi / 2
+    rail_limit: PositiveFloat = 5.0
+    diverge_limit: PositiveFloat = 1e6
+    settle_band: PositiveFloat = 0.02
+    disturbance: DisturbanceConfig = DisturbanceConfig()
+    perturbation: dict[str, Annotated[float, Field(ge=0, lt=1)]] = {}
+
+    @model_validator(mode="after")
+    def _grid(self):
+        if self.dt >= self.t_final:
+            raise _at("dt", f"must be smaller than t_final ({self.t_final}) (got {self.dt})")
+        steps = self.t_final / self.dt
+        if abs(steps - round(steps)) > 1e-6 * steps:
+            raise _at("dt", f"t_final / dt must be a whole number of steps (got {steps:g})")
+        return self
+
+
+class ControllerConfig(Section):
+    """``[controller]``: measurement option and the singular-B threshold."""
+
+    measurement: Literal["measured", "model"] = "measured"
+    singular_tol: Annotated[float, Field(gt=0, lt=1)] = 1e-6
+
+
+class ObjectivesConfig(Section):
+    """``[objectives]``: which ITAE metrics to minimise and how scenarios combine."""
+
+    names: list[str] | None = None  # None: itae_ of every coordinate
+    aggregate: Literal["mean", "max"] = "mean"
+
+
+class ConstraintsConfig(Section):
+    """``[constraints]``: control-effort bounds (eqs. 29-30), worst case over scenarios."""
+
+    itau_max: PositiveFloat = 50.0  # N s^2, bound on int t |u| dt
+    umax_max: PositiveFloat = 100.0  # N, bound on max |u|
+    aggregate: Literal["mean", "max"] = "max"
+
+
+Bound = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]
+DEFAULT_BOUNDS = {"c": (-20.0, 20.0), "lam": (0.01, 10.0), "k": (0.01, 10.0)}
+DEFAULT_BOUNDS |= {"xi": (0.1, 50.0), "beta": (0.1, 10.0)}
+
+
+class SearchConfig(Section):
+    """``[search]``: bounds of the decision variables c1..c2n, lam, k, xi, beta."""
+
+    bounds: dict[str, Bound] = {}
+
+    @field_validator("bounds")
+    @classmethod
+    def _ordered(cls, v):
+        for name, (lo, hi) in v.items():
+            if not lo < hi:
+                raise _at(name, f"lower bound must be below upper bound (got [{lo}, {hi}])")
+        return v
+
+
+class AlgorithmConfig(Section):
+    """``[algorithm]``: Table 1 (see docs/algorithm.md for the mapping to pymoo)."""
+
+    variant: Literal["gamultiobj", "nsga2"] = "gamultiobj"
+    population: Annotated[int, Field(ge=4)] = 300
+    generations: Annotated[int, Field(gt=0)] = 7000
+    crossover_fraction: Annotated[float, Field(ge=0, le=1)] = 0.7
+    pareto_fraction: Fraction = 0.45
+    seed: Annotated[int, Field(ge=0)] = 1
+    sampling: Literal["uniform", "linearised"] = "uniform"
+
+
+class ExecutionConfig(Section):
+    """``[execution]``: which engine simulates, and where."""
+
+    engine: Literal["compiled", "reference"] = "compiled"
+    backend: Literal["local", "dask"] = "local"
+    threads: Annotated[int, Field(gt=0)] | None = None
+    address: str | None = None
+    workers: Annotated[int, Field(gt=0)] = 2
+    threads_per_worker: Annotated[int, Field(gt=0)] = 1
+    chunks: Annotated[int, Field(gt=0)] | None = None
+
+
+class ArchiveConfig(Section):
+    """``[archive]``: where runs go and how often the checkpoint is written."""
+
+    root: str = "runs"
+    checkpoint_seconds: Annotated[float, Field(ge=0)] = 0.0  # 0: every generation
+
+
+class Config(Section):
+    """A whole, validated config."""
+
+    plant: PlantConfig = PlantConfig()
+    scenario: ScenarioConfig = ScenarioConfig()
+    controller: ControllerConfig = ControllerConfig()
+    objectives: ObjectivesConfig = ObjectivesConfig()
+    constraints: ConstraintsConfig = ConstraintsConfig()
+    search: SearchConfig = SearchConfig()
+    algorithm: AlgorithmConfig = AlgorithmConfig()
+    execution: ExecutionConfig = ExecutionConfig()
+    archive: ArchiveConfig = ArchiveConfig()
+    gain_sets: dict[str, dict[str, FiniteFloat]] = {}
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        plant = PLANTS[self.plant.name]
+        n = plant.n
+        names = gain_names(n)
+        if len(self.scenario.x0) != 2 * n:
+            raise _at("scenario.x0", f"needs {2 * n} entries for plant {plant.name!r}")
+        d = self.scenario.disturbance
+        for key in ("offset", "amplitude"):
+            v = getattr(d, key)
+            if v is not None and len(v) != n:
+                raise _at(f"scenario.disturbance.{key}", f"needs {n} entries (one per channel)")
+        param_fields = {f.name for f in dataclasses.fields(plant.Params)}
+        for key in self.scenario.perturbation:
+            if key not in param_fields:
+                raise _at(f"scenario.perturbation.{key}", f"unknown parameter of {plant.name!r}")
+        for key in self.search.bounds:
+            if key not in names:
+                raise _at(f"search.bounds.{key}", f"unknown decision variable; expected {names}")
+        allowed = [f"itae_{c}" for c in plant.coordinates]
+        for name in self.objectives.names or []:
+            if name not in allowed:
+                raise _at("objectives.names", f"unknown objective {name!r}; expected {allowed}")
+        if self.objectives.names is not None and not self.objectives.names:
+            raise _at("objectives.names", "needs at least one objective")
+        for set_name, gains in self.gain_sets.items():
+            missing = [g for g in names if g not in gains]
+            extra = [g for g in gains if g not in names]
+            if missing or extra:
+                raise _at(f"gain_sets.{set_name}", f"needs exactly {names}")
+        return self
+
+    # -- derived views ---------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of subsystems of the plant."""
+        return PLANTS[self.plant.name].n
+
+    @property
+    def objective_names(self) -> list[str]:
+        """Objective metric names, in order."""
+        coords = PLANTS[self.plant.name].coordinates
+        return list(self.objectives.names or [f"itae_{c}" for c in coords])
+
+    def bounds(self) -> tuple[list[float], list[float]]:
+        """Lower and upper bounds, in gain_names order."""
+        lo, hi = [], []
+        for name in gain_names(self.n):
+            key = "c" if name.startswith("c") else name
+            a, b = self.search.bounds.get(name, DEFAULT_BOUNDS[key])
+            lo.append(float(a))
+            hi.append(float(b))
+        return lo, hi
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical resolved config (what resume compares)."""
+        text = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _at(path: str, message: str) -> ValueError:
+    """An error about ``path`` (relative to the model that raises it)."""
+    return ValueError(f"@{path}|{message}")
+
+
+def _format_validation(err: ValidationError, source: str) -> str:
+    first = err.errors()[0]
+    path = ".".join(str(p) for p in first["loc"])
+    msg = first["msg"].removeprefix("Value error, ")
+    if msg.startswith("@"):  # raised by a validator about a key below its model
+        sub, msg = msg[1:].split("|", 1)
+        path = f"{path}.{sub}" if path else sub
+    elif "input" in first and first["type"] not in ("extra_forbidden", "missing"):
+        got = first["input"]
+        if not isinstance(got, dict) and len(repr(got)) < 60:
+            msg = f"{msg} (got {got!r})"
+    if first["type"] == "extra_forbidden":
+        msg = "unknown key"
+    more = err.error_count() - 1
+    suffix = f" [and {more} more error{'s' if more > 1 else ''}]" if more else ""
+    where = f"{path}: " if path else ""
+    return f"{source}: {where}{msg}{suffix}"
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """Parse ``dotted.key=value``; the value is read as TOML, else as a string."""
+    if "=" not in item:
+        raise UserError(f"--set {item}: expected dotted.key=value")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise UserError(f"--set {item}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.split("."), value
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """A copy of raw config ``data`` with every ``--set`` override applied."""
+    data = json.loads(json.dumps(data))
+    for item in overrides:
+        path, value = parse_override(item)
+        node = data
+        for part in path[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise UserError(f"--set {item}: {part!r} is not a table")
+            node = child
+        node[path[-1]] = value
+    return data
+
+
+def validate(data: dict, source: str = "<config>") -> Config:
+    """Validate raw config data; raise a one-line UserError naming the key path."""
+    try:
+        return Config.model_validate(data)
+    except ValidationError as err:
+        raise UserError(_format_validation(err, source)) from None
+
+
+def read_toml(path: Path) -> dict:
+    """Read a TOML file, with one-line errors (line and column for syntax errors)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such config file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise UserError(f"{path}: cannot read config ({err})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise UserError(f"{path}: TOML syntax error: {err}") from None
+
+
+def load(path: str | Path, overrides: list[str] | None = None) -> Config:
+    """Load, override and validate a config file."""
+    data = apply_overrides(read_toml(Path(path)), overrides or [])
+    return validate(data, str(path))

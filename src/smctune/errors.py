@@ -1,0 +1,31 @@
+"""Errors that reach the user as one line, never as a traceback.
+
+Exit codes (documented in docs/cli.md):
+
+- 0: success (also: resuming a run that is already complete)
+- 1: internal error (a bug: please report it with the traceback from ``--debug``)
+- 2: bad input: config, gain file, run directory or command line
+- 3: the run directory is busy (locked by another tune process) or refuses the action
+- 4: the file system refused a write (disk full, read-only)
+- 130: interrupted (Ctrl-C); the run can be resumed
+"""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """A problem the user can fix; ``str(err)`` is the whole message."""
+
+    exit_code = 2
+
+
+class RunBusyError(UserError):
+    """The run directory is locked by another process or refuses the action."""
+
+    exit_code = 3
+
+
+class StorageError(UserError):
+    """The file system refused a write."""
+
+    exit_code = 4

@@ -1,0 +1,120 @@
+"""Config loading, overrides and one-line errors."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT, TABLE2
+
+from smctune import config
+from smctune.controller import gain_names
+from smctune.errors import UserError
+from smctune.gains import read_gain_file
+
+PAPER = ROOT / "configs" / "paper.toml"
+
+
+def test_paper_config_holds_the_papers_setting():
+    cfg = config.load(PAPER)
+    assert cfg.plant.name == "dipc"
+    assert cfg.scenario.x0 == pytest.approx([np.pi / 6, 0, np.pi / 9, 0, 0, 0], abs=1e-15)
+    assert (cfg.scenario.t_final, cfg.scenario.dt) == (10.0, 1e-3)
+    a = cfg.algorithm
+    assert (a.population, a.generations, a.crossover_fraction, a.pareto_fraction) == (
+        300,
+        7000,
+        0.7,
+        0.45,
+    )
+    assert a.variant == "gamultiobj"
+    table2 = cfg.gain_sets["paper_table2"]
+    assert [table2[g] for g in gain_names(3)] == TABLE2
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "configs").glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_config_is_valid(path):
+    cfg = config.load(path)
+    assert len(cfg.bounds()[0]) == 2 * cfg.n + 4
+
+
+def test_overrides_are_typed_and_dotted():
+    cfg = config.load(PAPER, ["scenario.disturbance.kind=none", "algorithm.population=40"])
+    assert cfg.scenario.disturbance.kind == "none"
+    assert cfg.algorithm.population == 40
+    assert cfg.digest() != config.load(PAPER).digest()
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("algorithm.population=-3", "algorithm.population"),
+        ("algorithm.pareto_fraction=1.5", "algorithm.pareto_fraction"),
+        ("algorithm.variant='ga'", "algorithm.variant"),
+        ("scenario.dt=20.0", "scenario.dt"),
+        ("scenario.bogus=1", "scenario.bogus"),
+        ("plant.name='robot'", "plant.name"),
+        ("plant.m9=1.0", "plant.m9"),
+        ("plant.m1=-1.0", "plant.m1"),
+        ("search.bounds.c1=[5.0, 1.0]", "search.bounds.c1"),
+        ("search.bounds.nope=[0.0, 1.0]", "search.bounds.nope"),
+        ("scenario.x0=[0.0, 1.0]", "scenario.x0"),
+        ("execution.engine='gpu'", "execution.engine"),
+        ("scenario.disturbance.kind='spiky'", "scenario.disturbance.kind"),
+        ("algorithm.generations='many'", "algorithm.generations"),
+    ],
+)
+def test_bad_values_name_the_file_and_key(override, key):
+    with pytest.raises(UserError) as err:
+        config.load(PAPER, [override])
+    message = str(err.value)
+    assert message.startswith(f"{PAPER}: {key}:")
+    assert "\n" not in message
+
+
+def test_toml_syntax_error_gives_line_and_column(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nname = dipc\n")
+    with pytest.raises(UserError, match=r"bad.toml: TOML syntax error: .*line 2, column 8"):
+        config.load(bad)
+
+
+def _tune(*args, cwd=ROOT):
+    return subprocess.run(
+        [sys.executable, "-m", "smctune.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_cli_bad_config_is_one_line_without_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[algorithm]\npopulation = 0\n")
+    out = _tune("simulate", "--config", str(bad), "--gain-set", "x")
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert out.stderr.strip().count("\n") == 0
+    assert "algorithm.population" in out.stderr and str(bad) in out.stderr
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        ("c1,c2\n1,2\n", "missing column"),
+        ("c1,c2,c3,c4,c5,c6,lam,k,xi,beta\n1,2,3,4,5,6,1,1,1,nan\n", "'beta', row 1"),
+        ("c1,c2,c3,c4,c5,c6,lam,k,xi,beta\n1,2,3,4,5,6,1,x,1,1\n", "'k', row 1"),
+        ("c1,c2,c3,c4,c5,c6,lam,k,xi,beta\n", "no rows"),
+    ],
+)
+def test_bad_gain_files_are_refused(tmp_path, content, needle):
+    path = tmp_path / "g.csv"
+    path.write_text(content)
+    with pytest.raises(UserError, match=needle) as err:
+        read_gain_file(path, gain_names(3))
+    assert str(path) in str(err.value)
+
+
+def test_cli_bad_gain_file_is_one_line(tmp_path):
+    path = tmp_path / "g.csv"
+    path.write_text("c1\n1\n")
+    out = _tune("simulate", "--config", str(PAPER), "--gains", str(path))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "missing column" in out.stderr

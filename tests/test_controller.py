@@ -1,0 +1,153 @@
+"""The adaptive SMC in closed loop (reference engine)."""
+
+import numpy as np
+import pytest
+from conftest import PAPER_X0, TABLE2
+
+from smctune import status as st
+from smctune.controller import ControllerOptions, Gains, closed_loop, sliding_offset
+from smctune.disturbance import DisturbanceSpec
+from smctune.linear import lqr_gains, pole_placement_gains, zero_dynamics_poles
+from smctune.plants import CartPole, DoubleInvertedPendulum
+from smctune.scenarios import build_scenarios
+from smctune.simulate import simulate
+
+SMALL = {3: [0.1, 0.0, 0.05, 0.0, 0.0, 0.0], 2: [0.1, 0.0, 0.0, 0.0]}
+POLES = {3: [-2, -3, -4, -5, -6, -7], 2: [-2, -3, -4, -5]}
+
+
+def scenarios(plant, kind="none", x0=None, t_final=2.0, dt=1e-3, count=1, seed=3, **kw):
+    spec = DisturbanceSpec(kind, plant.disturbance_offset, plant.disturbance_amplitude)
+    x0 = SMALL[plant.n] if x0 is None else x0
+    return build_scenarios(plant, x0, t_final, dt, spec, count=count, seed=seed, **kw)
+
+
+def placed(plant, k=1.0, xi=10.0, beta=1.0):
+    c, lam = pole_placement_gains(plant, POLES[plant.n])
+    return np.r_[c, lam, k, xi, beta]
+
+
+def test_sliding_variable_stays_at_zero_in_the_nominal_case(plant):
+    res = simulate(plant, placed(plant), scenarios(plant, t_final=3.0), record=True)
+    assert res.status[0, 0] == st.OK
+    s = res.trajectory["s"][0, 0]
+    assert np.abs(s).max() < 1e-7
+    assert np.abs(res.trajectory["x"][0, 0, 0, 0]) > 0.05  # it did start away from upright
+
+
+def test_sliding_offset_makes_s_zero_at_start(plant):
+    g = Gains.from_array(placed(plant))
+    x0 = np.asarray(SMALL[plant.n])
+    cr0 = sliding_offset(plant, x0, g, np.zeros(plant.n), plant.params, ControllerOptions())
+    z = np.r_[x0, 0.0, 0.0]
+    _, s, ratio = closed_loop(plant, z, 0.0, 0.0, g, cr0, plant.params, ControllerOptions())
+    assert abs(s) < 1e-12
+    assert ratio > 0
+
+
+def test_scaling_c_leaves_the_control_unchanged():
+    plant = DoubleInvertedPendulum()
+    g = placed(plant)
+    scaled = g.copy()
+    scaled[:6] *= 7.5
+    sc = scenarios(plant, "smooth", t_final=2.0)
+    res = simulate(plant, np.stack([g, scaled]), sc, record=True)
+    u = res.trajectory["u"][:, 0]
+    np.testing.assert_allclose(u[1], u[0], rtol=1e-7, atol=1e-9)
+    v = res.trajectory["vhat"][:, 0]
+    np.testing.assert_allclose(v[1], 7.5 * v[0], rtol=1e-6, atol=1e-12)
+    for name in ("itae_theta1", "itau", "umax"):
+        np.testing.assert_allclose(res.metrics[name][1], res.metrics[name][0], rtol=1e-8)
+
+
+def test_one_candidate_equals_its_slice_of_a_batch(rng):
+    plant = DoubleInvertedPendulum()
+    lo = np.r_[[-20] * 6, 0.01, 0.01, 0.1, 0.1]
+    hi = np.r_[[20] * 6, 10, 10, 50, 10]
+    G = np.vstack([rng.uniform(lo, hi, (6, 10)), placed(plant), TABLE2])
+    sc = scenarios(plant, "smooth", x0=PAPER_X0, t_final=1.0, count=2)
+    batch = simulate(plant, G, sc)
+    for i in (0, 6, 7):
+        one = simulate(plant, G[i], sc)
+        np.testing.assert_array_equal(one.status[0], batch.status[i])
+        np.testing.assert_array_equal(one.t_fail[0], batch.t_fail[i])
+        for name, values in batch.metrics.items():
+            np.testing.assert_array_equal(one.metrics[name][0], values[i], err_msg=name)
+
+
+@pytest.mark.parametrize("design", ["poles", "lqr"])
+def test_linear_designs_give_stabilising_surfaces(plant, design):
+    if design == "poles":
+        g = placed(plant)
+    else:
+        weights = np.ones(2 * plant.n)
+        weights[-2] = 100.0  # a brisk cart, so it settles well inside the horizon
+        c, lam = lqr_gains(plant, Q=np.diag(weights))
+        g = np.r_[c, lam, 1.0, 10.0, 1.0]
+    n2 = 2 * plant.n
+    assert zero_dynamics_poles(plant, g[:n2], g[n2]).real.max() < 0
+    res = simulate(plant, g, scenarios(plant, t_final=8.0, dt=2e-3))
+    assert res.status[0, 0] == st.OK
+    assert res.metrics["final_error"][0, 0] < 0.02
+
+
+def test_table2_gains_have_unstable_zero_dynamics_and_fail():
+    plant = DoubleInvertedPendulum()
+    g = np.asarray(TABLE2)
+    poles = zero_dynamics_poles(plant, g[:6], g[6])
+    assert poles.real.max() == pytest.approx(12.48, abs=0.05)
+    res = simulate(plant, g, scenarios(plant, "smooth", x0=PAPER_X0, t_final=2.0))
+    assert res.status[0, 0] != st.OK
+    assert 0 < res.t_fail[0, 0] < 2.0
+
+
+def test_singular_B_is_a_status_not_an_error():
+    plant = DoubleInvertedPendulum()
+    g = placed(plant)
+    g[[1, 3, 5]] = 0.0  # B = sum c_{2i} b_i = 0 identically
+    res = simulate(plant, np.stack([g, placed(plant)]), scenarios(plant, t_final=0.5))
+    assert res.status[0, 0] == st.SINGULAR
+    assert res.t_fail[0, 0] == pytest.approx(1e-3)
+    assert res.status[1, 0] == st.OK
+    for values in res.metrics.values():
+        assert not np.isnan(values).any()
+
+
+def test_failures_are_classified_and_frozen(rng):
+    plant = DoubleInvertedPendulum()
+    lo = np.r_[[-20] * 6, 0.01, 0.01, 0.1, 0.1]
+    hi = np.r_[[20] * 6, 10, 10, 50, 10]
+    G = rng.uniform(lo, hi, (40, 10))
+    res = simulate(plant, G, scenarios(plant, "smooth", x0=PAPER_X0, t_final=1.0))
+    codes = set(res.status.ravel().tolist())
+    assert st.ANGLE in codes and len(codes) >= 2
+    failed = res.status != st.OK
+    assert np.all(np.isfinite(res.t_fail[failed])) and np.all(np.isnan(res.t_fail[~failed]))
+    for name, values in res.metrics.items():
+        if name != "settling_time":
+            assert np.all(np.isfinite(values)), name
+    assert np.all(np.isinf(res.metrics["settling_time"][failed]))
+
+
+def test_model_measurement_also_stabilises_and_differs_under_disturbance():
+    plant = CartPole()
+    g = placed(plant)
+    sc = scenarios(plant, "smooth", t_final=4.0)
+    measured = simulate(plant, g, sc, ControllerOptions("measured"))
+    model = simulate(plant, g, sc, ControllerOptions("model"))
+    assert measured.status[0, 0] == model.status[0, 0] == st.OK
+    assert measured.metrics["itau"][0, 0] != model.metrics["itau"][0, 0]
+
+
+def test_trajectory_metrics_agree_with_accumulated_ones(plant):
+    sc = scenarios(plant, "smooth", t_final=2.0)
+    res = simulate(plant, placed(plant), sc, record=True)
+    tr = res.trajectory
+    t, u = tr["t"], tr["u"][0, 0]
+    itau = np.sum(0.5 * np.diff(t) * (t[1:] * np.abs(u[1:]) + t[:-1] * np.abs(u[:-1])))
+    assert res.metrics["itau"][0, 0] == pytest.approx(itau, rel=1e-12)
+    assert res.metrics["umax"][0, 0] == np.abs(u).max()
+    q0 = tr["x"][0, 0, :, 0]
+    itae = np.sum(0.5 * np.diff(t) * (t[1:] * np.abs(q0[1:]) + t[:-1] * np.abs(q0[:-1])))
+    name = f"itae_{plant.coordinates[0]}"
+    assert res.metrics[name][0, 0] == pytest.approx(itae, rel=1e-12)
