@@ -1,0 +1,1 @@
+"""Run directories: the parquet archive of every generation, manifest and checkpoints."""

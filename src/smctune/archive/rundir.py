@@ -1,0 +1,132 @@
+"""One run's folder, ``runs/<run-id>/``, and every file in it.
+
+    config.toml            the config as given (for people)
+    config.json            the resolved, validated config (what resume loads)
+    manifest.json          versions, seed, config digest, times, status, progress
+    generations/gen_NNNNNN.parquet   one file per generation (the population after survival)
+    checkpoint.pkl         algorithm state after the last checkpointed generation
+    checkpoint.prev.pkl    the previous checkpoint, kept until the next is on disk
+    pareto.parquet         feasible non-dominated set, knee and compromise marked
+    log.txt                a line per generation
+
+Every file except the log is written atomically (:mod:`smctune.io`).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+from importlib import metadata
+from pathlib import Path
+
+from smctune.errors import UserError
+from smctune.io import write_bytes, write_text
+
+FORMAT = 1
+PACKAGES = ("smctune", "numpy", "scipy", "pymoo", "numba", "pandas", "pyarrow", "pydantic")
+
+
+def now() -> str:
+    """Current UTC time, ISO 8601, seconds."""
+    return _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+
+
+def versions() -> dict[str, str]:
+    """Python and package versions, for the manifest."""
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+class RunDir:
+    """Paths and small-file I/O of one run directory."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    # -- paths ----------------------------------------------------------------
+    @property
+    def manifest_path(self) -> Path:
+        return self.path / "manifest.json"
+
+    @property
+    def config_path(self) -> Path:
+        return self.path / "config.json"
+
+    @property
+    def generations(self) -> Path:
+        return self.path / "generations"
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.path / "checkpoint.pkl"
+
+    @property
+    def previous_checkpoint_path(self) -> Path:
+        return self.path / "checkpoint.prev.pkl"
+
+    @property
+    def pareto_path(self) -> Path:
+        return self.path / "pareto.parquet"
+
+    @property
+    def log_path(self) -> Path:
+        return self.path / "log.txt"
+
+    def generation_path(self, gen: int) -> Path:
+        """File of generation ``gen`` (0 is the initial population)."""
+        return self.generations / f"gen_{gen:06d}.parquet"
+
+    def generation_files(self) -> list[Path]:
+        """Existing generation files, in order."""
+        return sorted(self.generations.glob("gen_*.parquet"))
+
+    # -- manifest ---------------------------------------------------------------
+    def read_manifest(self) -> dict:
+        """The manifest; one-line errors for a folder that is not a readable run."""
+        if not self.path.is_dir():
+            raise UserError(f"{self.path}: no such run directory")
+        if not self.manifest_path.exists():
+            raise UserError(f"{self.path}: not a run directory (no manifest.json)")
+        try:
+            manifest = json.loads(self.manifest_path.read_text())
+        except (OSError, ValueError) as err:
+            raise UserError(f"{self.manifest_path}: unreadable manifest ({err})") from None
+        if not isinstance(manifest, dict) or "format" not in manifest:
+            raise UserError(f"{self.manifest_path}: not a smctune manifest (no 'format' key)")
+        if manifest["format"] > FORMAT:
+            raise UserError(
+                f"{self.manifest_path}: format {manifest['format']} is newer than this "
+                f"smctune understands ({FORMAT}); upgrade smctune"
+            )
+        return manifest
+
+    def write_manifest(self, manifest: dict) -> None:
+        """Atomically replace the manifest."""
+        write_text(self.manifest_path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+    def create(self, config_text: str, resolved: dict, manifest: dict) -> None:
+        """Make a new run directory; refuse to reuse a non-empty one."""
+        if self.path.exists() and any(self.path.iterdir()):
+            raise UserError(f"{self.path}: already exists; use --resume {self.path} to continue it")
+        self.generations.mkdir(parents=True, exist_ok=True)
+        write_text(self.path / "config.toml", config_text)
+        write_text(self.config_path, json.dumps(resolved, indent=2, sort_keys=True) + "\n")
+        self.write_manifest(manifest)
+
+    def log(self, line: str) -> None:
+        """Append a line to the log (flushed; the log is not part of the archive)."""
+        with open(self.log_path, "a", encoding="utf-8") as fh:
+            fh.write(f"{now()} {line}\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def write_generation(self, gen: int, data: bytes) -> None:
+        """Atomically write generation ``gen``'s parquet bytes."""
+        write_bytes(self.generation_path(gen), data)

@@ -1,0 +1,1 @@
+"""The search: pymoo problem, Table 1 operators, sampling and the generation loop."""

@@ -1,0 +1,58 @@
+"""Progress output: a bar on a terminal, plain periodic lines otherwise, nothing with --quiet."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def describe(stats: dict, objectives: list[str]) -> str:
+    """One short status text: feasible count, hypervolume and best objectives."""
+    best = " ".join(
+        f"{name.removeprefix('itae_')}={stats['best'][name]:.3g}"
+        for name in objectives
+        if stats["best"].get(name) is not None
+    )
+    return f"feasible {stats['feasible']}/{stats['size']} hv {stats['hv']:.3g} best {best or '-'}"
+
+
+class Progress:
+    """Report generations ``start..total`` (inclusive) as they complete."""
+
+    def __init__(self, start: int, total: int, objectives: list[str], quiet=False, stream=None):
+        self.stream = stream or sys.stderr
+        self.objectives = objectives
+        self.quiet = quiet
+        self.total = total
+        self.bar = None
+        self.last_line = 0.0
+        self.t0 = time.monotonic()
+        self.start = start
+        if not quiet and self.stream.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total + 1, initial=start, unit="gen", file=self.stream,
+                            dynamic_ncols=True)
+
+    def update(self, gen: int, stats: dict) -> None:
+        """Generation ``gen`` is committed."""
+        if self.quiet:
+            return
+        text = describe(stats, self.objectives)
+        if self.bar is not None:
+            self.bar.set_description_str(f"gen {gen}", refresh=False)
+            self.bar.set_postfix_str(text, refresh=False)
+            self.bar.update(1)
+            return
+        now = time.monotonic()
+        if now - self.last_line >= 10.0 or gen in (self.start, self.total):
+            done = gen - self.start + 1
+            rate = (now - self.t0) / done
+            eta = rate * (self.total - gen)
+            print(f"gen {gen}/{self.total} {text} eta {eta:.0f}s", file=self.stream, flush=True)
+            self.last_line = now
+
+    def close(self) -> None:
+        """Finish the bar."""
+        if self.bar is not None:
+            self.bar.close()
