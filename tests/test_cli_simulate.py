@@ -5,8 +5,8 @@ import sys
 
 import numpy as np
 import pandas as pd
-from conftest import ROOT, TABLE2
 
+from conftest import ROOT, TABLE2
 from smctune.controller import gain_names
 from smctune.linear import pole_placement_gains
 from smctune.plants import DoubleInvertedPendulum
@@ -23,8 +23,9 @@ def tune(*args):
 
 def test_table2_is_reported_as_failing(tmp_path):
     out_file = tmp_path / "m.parquet"
-    out = tune("simulate", "--config", PAPER, "--gain-set", "paper_table2", "--out", str(out_file),
-               *REF)
+    out = tune(
+        "simulate", "--config", PAPER, "--gain-set", "paper_table2", "--out", str(out_file), *REF
+    )
     assert out.returncode == 0, out.stderr
     assert "paper_table2" in out.stdout and "angle" in out.stdout
     assert "unstable" in out.stdout
@@ -42,8 +43,20 @@ def test_gain_file_and_trajectory(tmp_path):
         gains, index=False
     )
     traj = tmp_path / "t.parquet"
-    out = tune("simulate", "--config", PAPER, "--gains", str(gains), "--trajectory", str(traj),
-               "--set", "scenario.t_final=1.0", "--set", "scenario.x0=[0.1,0,0.05,0,0,0]", *REF)
+    out = tune(
+        "simulate",
+        "--config",
+        PAPER,
+        "--gains",
+        str(gains),
+        "--trajectory",
+        str(traj),
+        "--set",
+        "scenario.t_final=1.0",
+        "--set",
+        "scenario.x0=[0.1,0,0.05,0,0,0]",
+        *REF,
+    )
     assert out.returncode == 0, out.stderr
     frame = pd.read_parquet(traj)
     assert set(frame["candidate"]) == {"placed", "table2"}

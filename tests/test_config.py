@@ -5,8 +5,8 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, TABLE2
 
+from conftest import ROOT, TABLE2
 from smctune import config
 from smctune.controller import gain_names
 from smctune.errors import UserError

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from conftest import PAPER_X0, TABLE2
 
+from conftest import PAPER_X0, TABLE2
 from smctune import status as st
 from smctune.controller import ControllerOptions, Gains, closed_loop, sliding_offset
 from smctune.disturbance import DisturbanceSpec

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from conftest import random_states
 
+from conftest import random_states
 from smctune.linear import linearise
 from smctune.plants import CartPole, DoubleInvertedPendulum
 

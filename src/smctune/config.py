@@ -123,6 +123,7 @@ class ConstraintsConfig(Section):
 
     itau_max: PositiveFloat = 50.0  # N s^2, bound on int t |u| dt
     umax_max: PositiveFloat = 100.0  # N, bound on max |u|
+    final_error_max: PositiveFloat | None = None  # rad or m; not in the paper, off by default
     aggregate: Literal["mean", "max"] = "max"
 
 

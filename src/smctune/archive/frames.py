@@ -29,8 +29,12 @@ def generation_frame(pop, gen: int, gain_names: list[str], metric_names: list[st
     G = pop.get("G")
     cv = pop.get("CV")[:, 0]
     feasible = cv <= 0
-    frame = pd.DataFrame({"generation": np.full(len(pop), gen, np.int32),
-                          "individual": np.arange(len(pop), dtype=np.int32)})
+    frame = pd.DataFrame(
+        {
+            "generation": np.full(len(pop), gen, np.int32),
+            "individual": np.arange(len(pop), dtype=np.int32),
+        }
+    )
     frame["born"] = np.asarray(pop.get(BORN), dtype=np.int32)
     frame["origin"] = [o if isinstance(o, str) else "crossover+mutation" for o in pop.get("origin")]
     for j, name in enumerate(gain_names):

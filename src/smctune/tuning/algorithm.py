@@ -33,8 +33,11 @@ def make_algorithm(cfg: Config, plant) -> NSGA2:
     selection = TournamentSelection(func_comp=binary_tournament)
     if a.variant == "nsga2":
         return NSGA2(
-            pop_size=a.population, sampling=sampling, selection=selection,
-            crossover=SBX(eta=SBX_ETA, prob=0.9), mutation=PM(eta=PM_ETA),
+            pop_size=a.population,
+            sampling=sampling,
+            selection=selection,
+            crossover=SBX(eta=SBX_ETA, prob=0.9),
+            mutation=PM(eta=PM_ETA),
             eliminate_duplicates=True,
         )
     n_var = 2 * cfg.n + 4
@@ -45,6 +48,9 @@ def make_algorithm(cfg: Config, plant) -> NSGA2:
         crossover_fraction=a.crossover_fraction,
     )
     return NSGA2(
-        pop_size=a.population, sampling=sampling, mating=mating,
-        survival=ParetoFractionSurvival(a.pareto_fraction), eliminate_duplicates=False,
+        pop_size=a.population,
+        sampling=sampling,
+        mating=mating,
+        survival=ParetoFractionSurvival(a.pareto_fraction),
+        eliminate_duplicates=False,
     )

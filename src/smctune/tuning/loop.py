@@ -49,9 +49,9 @@ class Timings:
 
 def make_problem(cfg: Config, setup: Setup, evaluator=None) -> TuningProblem:
     """The pymoo problem of ``cfg``."""
-    return TuningProblem(
-        setup, cfg.bounds(), cfg.constraints.itau_max, cfg.constraints.umax_max, evaluator
-    )
+    c = cfg.constraints
+    limits = {"itau": c.itau_max, "umax": c.umax_max, "final_error": c.final_error_max}
+    return TuningProblem(setup, cfg.bounds(), limits, evaluator)
 
 
 def generation_stats(frame, objectives, hv_ref) -> dict:
@@ -67,8 +67,15 @@ def generation_stats(frame, objectives, hv_ref) -> dict:
     }
 
 
-def run_generations(cfg: Config, setup: Setup, run: RunDir, target: int, progress,
-                    evaluator=None, timings: Timings | None = None) -> dict:
+def run_generations(
+    cfg: Config,
+    setup: Setup,
+    run: RunDir,
+    target: int,
+    progress,
+    evaluator=None,
+    timings: Timings | None = None,
+) -> dict:
     """Advance the run in ``run`` to generation ``target``; returns the final stats.
 
     Raises KeyboardInterrupt through, after everything complete is committed.
@@ -80,8 +87,12 @@ def run_generations(cfg: Config, setup: Setup, run: RunDir, target: int, progres
         run.log(f"checkpoint: {note}")
     if state is None:
         algorithm = make_algorithm(cfg, setup.plant)
-        algorithm.setup(problem, termination=MaximumGenerationTermination(np.iinfo(np.int32).max),
-                        seed=cfg.algorithm.seed, verbose=False)
+        algorithm.setup(
+            problem,
+            termination=MaximumGenerationTermination(np.iinfo(np.int32).max),
+            seed=cfg.algorithm.seed,
+            verbose=False,
+        )
         state = ckpt_mod.Checkpoint(generation=-1, algorithm=algorithm)
     else:
         state.algorithm.problem = problem

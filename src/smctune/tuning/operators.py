@@ -48,15 +48,24 @@ class FractionMating(InfillCriterion):
         if n_cross:
             n_matings = math.ceil(n_cross / self.crossover.n_offsprings)
             parents = self.selection(
-                problem, pop, n_matings, n_parents=self.crossover.n_parents,
-                random_state=random_state, **kwargs,
+                problem,
+                pop,
+                n_matings,
+                n_parents=self.crossover.n_parents,
+                random_state=random_state,
+                **kwargs,
             )
             off = self.crossover(problem, parents, random_state=random_state, **kwargs)[:n_cross]
             off.set(ORIGIN, "crossover")
             parts.append(off)
         if n_mut:
             chosen = self.selection(
-                problem, pop, n_mut, n_parents=1, to_pop=False, random_state=random_state,
+                problem,
+                pop,
+                n_mut,
+                n_parents=1,
+                to_pop=False,
+                random_state=random_state,
                 **kwargs,
             )[:, 0]
             off = Population.new("X", pop[chosen].get("X").copy())
@@ -88,8 +97,9 @@ class ParetoFractionSurvival(Survival):
         cd = self.crowding.do(F[front], n_remove=max(n_remove, 0))
         if n_remove <= 0:
             return np.arange(len(front)), cd
-        order = randomized_argsort(cd, order="descending", method="numpy",
-                                   random_state=random_state)
+        order = randomized_argsort(
+            cd, order="descending", method="numpy", random_state=random_state
+        )
         return order[:keep], cd
 
     def _do(self, problem, pop, *args, n_survive=None, random_state=None, **kwargs):
@@ -101,7 +111,7 @@ class ParetoFractionSurvival(Survival):
 
         survivors = []
         for k, front in enumerate(fronts):
-            room = (first_keep if k == 0 else n_survive - len(survivors))
+            room = first_keep if k == 0 else n_survive - len(survivors)
             room = min(room, n_survive - len(survivors))
             if room <= 0:
                 break
@@ -114,5 +124,5 @@ class ParetoFractionSurvival(Survival):
 
 
 def textbook_survival() -> Survival:
-    """pymoo's NSGA-II survival."""
+    """Pymoo's NSGA-II survival."""
     return RankAndCrowding()

@@ -4,9 +4,10 @@ Decision variables: c1..c2n, lam, k, xi, beta within ``[search.bounds]``.
 Objectives: the ITAE metrics of ``[objectives]`` (minimised).
 Inequality constraints (G <= 0 is feasible), see docs/algorithm.md:
 
-- ``g_itau``, ``g_umax``: relative excess itau / itau_max - 1 (and umax alike)
-  while within bounds; an excess v > 0 is squashed to v / (2 (1 + v)) < 1/2,
-  so that any surviving candidate has a total violation below 1;
+- ``g_itau``, ``g_umax``, ``g_final``: relative excess itau / itau_max - 1
+  (umax and final_error alike) while within bounds; an excess v > 0 is
+  squashed to v / (3 (1 + v)) < 1/3, so that any surviving candidate has a
+  total violation below 1.  ``g_final`` is 0 when ``final_error_max`` is unset;
 - ``g_stability``: 0 if every scenario survives, else 1 + (T - t_fail) / T,
   in [1, 2]: longer survival is better, so the search climbs toward stability.
   A failed candidate's effort constraints are not counted (its integrals
@@ -21,23 +22,34 @@ from pymoo.core.problem import Problem
 from smctune import status as st
 from smctune.evaluation import Setup, evaluate
 
-CONSTRAINTS = ("g_itau", "g_umax", "g_stability")
+CONSTRAINTS = ("g_itau", "g_umax", "g_final", "g_stability")
+SOFT = 3  # constraints on surviving candidates, each squashed below 1 / SOFT
 
 
 def squash(excess: np.ndarray) -> np.ndarray:
-    """Relative constraint value: itself when <= 0, else v / (2 (1 + v)) in (0, 1/2)."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        over = np.where(np.isfinite(excess), excess / (2.0 * (1.0 + excess)), 0.5)
+    """Relative constraint value: itself when <= 0, else v / (SOFT (1 + v)) in (0, 1/SOFT)."""
+    excess = np.asarray(excess, dtype=float)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        over = np.where(np.isfinite(excess), excess / (SOFT * (1.0 + excess)), 1.0 / SOFT)
     return np.where(excess <= 0, excess, over)
 
 
-def constraint_values(res: dict, itau_max: float, umax_max: float, t_final: float) -> np.ndarray:
-    """G (P, 3) from per-candidate results, in :data:`CONSTRAINTS` order."""
+def constraint_values(res: dict, bounds: dict, t_final: float) -> np.ndarray:
+    """G (P, 4) from per-candidate results, in :data:`CONSTRAINTS` order.
+
+    ``bounds`` maps ``itau``, ``umax`` and ``final_error`` to their upper
+    bounds (``final_error`` may be None: no constraint).
+    """
     failed = res["status"] != st.OK
-    g_itau = np.where(failed, 0.0, squash(res["itau"] / itau_max - 1.0))
-    g_umax = np.where(failed, 0.0, squash(res["umax"] / umax_max - 1.0))
+    cols = []
+    for name in ("itau", "umax", "final_error"):
+        bound = bounds.get(name)
+        if bound is None:
+            cols.append(np.zeros(len(failed)))
+            continue
+        cols.append(np.where(failed, 0.0, squash(res[name] / bound - 1.0)))
     survival = np.where(failed, 1.0 + (t_final - np.nan_to_num(res["t_fail"])) / t_final, 0.0)
-    return np.column_stack([g_itau, g_umax, survival])
+    return np.column_stack([*cols, survival])
 
 
 class TuningProblem(Problem):
@@ -48,15 +60,18 @@ class TuningProblem(Problem):
     ``last_results`` for the archive.
     """
 
-    def __init__(self, setup: Setup, bounds, itau_max: float, umax_max: float, evaluator=None):
+    def __init__(self, setup: Setup, bounds, limits: dict, evaluator=None):
         lo, hi = bounds
         super().__init__(
-            n_var=len(lo), n_obj=len(setup.objectives), n_ieq_constr=len(CONSTRAINTS),
-            xl=np.asarray(lo), xu=np.asarray(hi), vtype=float,
+            n_var=len(lo),
+            n_obj=len(setup.objectives),
+            n_ieq_constr=len(CONSTRAINTS),
+            xl=np.asarray(lo),
+            xu=np.asarray(hi),
+            vtype=float,
         )
         self.setup = setup
-        self.itau_max = itau_max
-        self.umax_max = umax_max
+        self.limits = dict(limits)
         self.evaluator = evaluator or (lambda X: evaluate(setup, X))
         self.last_results: dict | None = None
 
@@ -64,9 +79,7 @@ class TuningProblem(Problem):
         res = self.evaluator(np.asarray(X, dtype=float))
         self.last_results = res
         out["F"] = np.column_stack([res[name] for name in self.setup.objectives])
-        out["G"] = constraint_values(
-            res, self.itau_max, self.umax_max, self.setup.scenarios.t_final
-        )
+        out["G"] = constraint_values(res, self.limits, self.setup.scenarios.t_final)
 
     def __getstate__(self):  # the problem is rebuilt from the config, never pickled with data
         raise TypeError("TuningProblem is rebuilt from the config; do not pickle it")

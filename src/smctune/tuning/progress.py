@@ -31,8 +31,9 @@ class Progress:
         if not quiet and self.stream.isatty():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total + 1, initial=start, unit="gen", file=self.stream,
-                            dynamic_ncols=True)
+            self.bar = tqdm(
+                total=total + 1, initial=start, unit="gen", file=self.stream, dynamic_ncols=True
+            )
 
     def update(self, gen: int, stats: dict) -> None:
         """Generation ``gen`` is committed."""

@@ -1,0 +1,99 @@
+"""Shared helpers for tests that run searches."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """
+[scenario]
+t_final = 1.0
+dt = 0.002
+
+[scenario.disturbance]
+kind = "smooth"
+seed = 3
+
+[constraints]
+itau_max = 20.0
+umax_max = 200.0
+
+[algorithm]
+population = 16
+generations = {generations}
+seed = 7
+variant = "{variant}"
+sampling = "{sampling}"
+
+[execution]
+engine = "{engine}"
+
+[archive]
+root = "{root}"
+"""
+
+
+def write_tiny(
+    tmp_path, generations=6, variant="gamultiobj", sampling="uniform", engine="reference"
+):
+    path = tmp_path / "tiny.toml"
+    path.write_text(
+        TINY.format(
+            generations=generations,
+            variant=variant,
+            sampling=sampling,
+            engine=engine,
+            root=tmp_path / "runs",
+        )
+    )
+    return path
+
+
+def tune(*args, check=True, **kw):
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    out = subprocess.run(
+        [sys.executable, "-m", "smctune.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        **kw,
+    )
+    if check:
+        assert out.returncode == 0, out.stderr
+    return out
+
+
+def start_tune(*args):
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "smctune.cli", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=ROOT,
+        env=env,
+    )
+
+
+def generations_done(run: Path) -> int:
+    try:
+        return json.loads((run / "manifest.json").read_text())["generations_done"]
+    except (OSError, ValueError, KeyError):
+        return -1
+
+
+def wait_for_generation(run: Path, gen: int, proc, timeout=120.0):
+    t0 = time.monotonic()
+    while generations_done(run) < gen:
+        assert proc.poll() is None, "tune ended before the wanted generation"
+        assert time.monotonic() - t0 < timeout, "timed out waiting for a generation"
+        time.sleep(0.01)
+
+
+def archive_bytes(run: Path) -> dict[str, bytes]:
+    files = sorted((run / "generations").glob("gen_*.parquet")) + [run / "pareto.parquet"]
+    return {f.name: f.read_bytes() for f in files}

@@ -1,0 +1,171 @@
+"""The search: determinism, resume, Pareto set, Table 1 operators."""
+
+import math
+import signal
+
+import numpy as np
+import pandas as pd
+import pytest
+from pymoo.core.population import Population
+from pymoo.core.problem import Problem
+
+from search_helpers import (
+    archive_bytes,
+    start_tune,
+    tune,
+    wait_for_generation,
+    write_tiny,
+)
+from smctune.tuning.front import non_dominated
+from smctune.tuning.operators import FractionMating, ParetoFractionSurvival, crossover_count
+
+
+def test_same_seed_gives_bit_identical_archives(tmp_path):
+    cfg = write_tiny(tmp_path, generations=4)
+    tune("--config", cfg, "--run-id", "a", "--quiet")
+    tune("--config", cfg, "--run-id", "b", "--quiet")
+    a, b = archive_bytes(tmp_path / "runs" / "a"), archive_bytes(tmp_path / "runs" / "b")
+    assert list(a) == [f"gen_{g:06d}.parquet" for g in range(5)] + ["pareto.parquet"]
+    assert a == b
+    other = write_tiny(tmp_path / "x" if (tmp_path / "x").mkdir() is None else None)
+    text = other.read_text().replace("seed = 7", "seed = 8")
+    other.write_text(text)
+    tune("--config", other, "--run-id", "c", "--quiet")
+    c = archive_bytes(tmp_path / "x" / "runs" / "c")
+    assert c["gen_000004.parquet"] != a["gen_000004.parquet"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_killed_run_resumes_bit_identical(tmp_path, sig):
+    cfg = write_tiny(tmp_path, generations=10)
+    tune("--config", cfg, "--run-id", "whole", "--quiet")
+    run = tmp_path / "runs" / "cut"
+    proc = start_tune("--config", cfg, "--run-id", "cut", "--quiet")
+    wait_for_generation(run, 3, proc)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130
+        assert f"tune --resume {run}" in err.decode()
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    assert not (run / "pareto.parquet").exists()
+    out = tune("--resume", run, "--quiet")
+    assert out.returncode == 0
+    assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "whole")
+
+
+def test_resume_of_finished_run_and_extension(tmp_path):
+    cfg = write_tiny(tmp_path, generations=3)
+    tune("--config", cfg, "--run-id", "r", "--quiet")
+    run = tmp_path / "runs" / "r"
+    out = tune("--resume", run)
+    assert "already complete" in out.stdout
+    tune("--resume", run, "--generations", 6, "--quiet")
+    tune("--config", cfg, "--run-id", "direct", "--generations", 6, "--quiet")
+    assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "direct")
+
+
+def test_resume_refuses_a_changed_config(tmp_path):
+    cfg = write_tiny(tmp_path, generations=2)
+    tune("--config", cfg, "--run-id", "r", "--quiet")
+    run = tmp_path / "runs" / "r"
+    text = (run / "config.json").read_text().replace('"population": 16', '"population": 18')
+    (run / "config.json").write_text(text)
+    out = tune("--resume", run, "--generations", 4, check=False)
+    assert out.returncode == 3
+    assert "no longer matches" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("variant", ["gamultiobj", "nsga2"])
+def test_pareto_set_is_feasible_and_non_dominated(tmp_path, variant):
+    cfg = write_tiny(tmp_path, generations=6, variant=variant)
+    tune("--config", cfg, "--run-id", "p", "--quiet")
+    run = tmp_path / "runs" / "p"
+    front = pd.read_parquet(run / "pareto.parquet")
+    last = pd.read_parquet(run / "generations" / "gen_000006.parquet")
+    objectives = ["itae_theta1", "itae_theta2", "itae_z"]
+    assert len(front) > 0
+    assert front["feasible"].all() and (front["status"] == "ok").all()
+    assert (front[["g_itau", "g_umax", "g_final", "g_stability"]] <= 0).all().all()
+    F = front[objectives].to_numpy()
+    assert len(non_dominated(F)) == len(F)
+    # nothing feasible in the final population dominates a member of the front
+    feas = last[last["feasible"]][objectives].to_numpy()
+    for f in F:
+        assert not np.any(np.all(feas <= f, axis=1) & np.any(feas < f, axis=1))
+    assert front["knee"].sum() == 1 and front["compromise"].sum() == 1
+    assert len(last) == 16 and set(last["rank"][last["feasible"]]) >= {0}
+
+
+class _Toy(Problem):
+    def __init__(self):
+        super().__init__(n_var=2, n_obj=2, xl=0.0, xu=1.0)
+
+
+def _population(F):
+    pop = Population.new("X", np.zeros((len(F), 2)), "F", np.asarray(F, float))
+    pop.set("CV", np.zeros((len(F), 1)))
+    return pop
+
+
+def test_pareto_fraction_caps_the_first_front():
+    rng = np.random.default_rng(0)
+    t = rng.uniform(0, 1, 30)
+    first = np.column_stack([t, 1 - t])  # 30 mutually non-dominated points
+    rest = np.column_stack([t + 1, 2 - t])[:20] + 0.5  # a dominated second front
+    pop = _population(np.vstack([first, rest]))
+    survivors = ParetoFractionSurvival(0.45).do(
+        _Toy(), pop, n_survive=20, random_state=np.random.default_rng(1)
+    )
+    ranks = np.array(survivors.get("rank"))
+    assert len(survivors) == 20
+    assert (ranks == 0).sum() == math.ceil(0.45 * 20)
+    # when the lower fronts cannot fill the population, the first front tops it up
+    small = _population(np.vstack([first, rest[:2]]))
+    survivors = ParetoFractionSurvival(0.45).do(
+        _Toy(), small, n_survive=20, random_state=np.random.default_rng(1)
+    )
+    assert (np.array(survivors.get("rank")) == 0).sum() == 18
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.3, 0.7, 1.0])
+def test_crossover_fraction_is_honoured(fraction):
+    from pymoo.algorithms.moo.nsga2 import binary_tournament
+    from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.mutation.pm import PM
+    from pymoo.operators.selection.tournament import TournamentSelection
+
+    class Algo:  # what binary_tournament reads
+        tournament_type = "comp_by_dom_and_crowding"
+        random_state = np.random.default_rng(3)
+
+    rng = np.random.default_rng(2)
+    pop = _population(rng.uniform(0, 1, (40, 2)))
+    pop.set("X", rng.uniform(0, 1, (40, 2)))
+    pop.set("rank", np.zeros(40, int))
+    pop.set("crowding", rng.uniform(0, 1, 40))
+    mating = FractionMating(
+        TournamentSelection(func_comp=binary_tournament),
+        SBX(prob=1.0),
+        PM(prob=1.0, prob_var=1.0),
+        crossover_fraction=fraction,
+    )
+    off = mating.do(_Toy(), pop, 41, algorithm=Algo(), random_state=Algo.random_state)
+    origins = list(off.get("origin"))
+    assert len(off) == 41
+    assert origins.count("crossover") == crossover_count(41, fraction) == round(fraction * 41)
+    assert origins.count("mutation") == 41 - round(fraction * 41)
+    # mutation children differ from every parent, as mutation alone made them
+    X = pop.get("X")
+    for x in off.get("X")[np.array(origins) == "mutation"]:
+        assert np.min(np.abs(X - x).sum(axis=1)) > 0
+
+
+def test_archive_records_origin_and_crossover_share(tmp_path):
+    cfg = write_tiny(tmp_path, generations=3)
+    tune("--config", cfg, "--run-id", "o", "--quiet")
+    gen0 = pd.read_parquet(tmp_path / "runs" / "o" / "generations" / "gen_000000.parquet")
+    assert set(gen0["origin"]) == {"sampling"} and (gen0["born"] == 0).all()
+    later = pd.read_parquet(tmp_path / "runs" / "o" / "generations" / "gen_000003.parquet")
+    assert set(later["origin"]) <= {"sampling", "crossover", "mutation"}
