@@ -28,8 +28,13 @@ def _search_parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--config", help="TOML config of a new run")
     src.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config key, e.g. algorithm.generations=50")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. algorithm.generations=50",
+    )
     p.add_argument("--generations", type=int, help="run (or extend a run) to N generations")
     p.add_argument("--run-id", help="name of the run directory (default: time stamp)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
