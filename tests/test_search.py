@@ -169,3 +169,19 @@ def test_archive_records_origin_and_crossover_share(tmp_path):
     assert set(gen0["origin"]) == {"sampling"} and (gen0["born"] == 0).all()
     later = pd.read_parquet(tmp_path / "runs" / "o" / "generations" / "gen_000003.parquet")
     assert set(later["origin"]) <= {"sampling", "crossover", "mutation"}
+
+
+def test_simulate_pick_reproduces_archived_metrics(tmp_path):
+    cfg = write_tiny(tmp_path, generations=4)
+    tune("--config", cfg, "--run-id", "s", "--quiet")
+    run = tmp_path / "runs" / "s"
+    front = pd.read_parquet(run / "pareto.parquet")
+    for pick, row in (("knee", int(np.flatnonzero(front["knee"])[0])), ("0", 0)):
+        out_file = tmp_path / f"{pick}.parquet"
+        tune("simulate", "--run", run, "--pick", pick, "--out", out_file)
+        got = pd.read_parquet(out_file).iloc[0]
+        for name in ["itae_theta1", "itae_theta2", "itae_z", "itau", "umax", "tv_u",
+                     "final_error", "settling_time", "status"]:
+            assert got[name] == front.loc[row, name], name
+    bad = tune("simulate", "--run", run, "--pick", "99", check=False)
+    assert bad.returncode == 2 and "rows 0.." in bad.stderr
