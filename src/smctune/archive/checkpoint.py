@@ -56,16 +56,3 @@ def save(run: RunDir, ckpt: Checkpoint) -> None:
     if run.checkpoint_path.exists():
         os.replace(run.checkpoint_path, run.previous_checkpoint_path)
     write_bytes(run.checkpoint_path, data)
-
-
-def load_latest(run: RunDir) -> tuple[Checkpoint | None, list[str]]:
-    """The newest intact checkpoint (or None), and a note for each unusable file."""
-    notes = []
-    for path in (run.checkpoint_path, run.previous_checkpoint_path):
-        if not path.exists():
-            continue
-        try:
-            return loads(path.read_bytes()), notes
-        except (ValueError, pickle.UnpicklingError, EOFError) as err:
-            notes.append(f"{path.name}: {err}; falling back")
-    return None, notes

@@ -3,7 +3,9 @@
     config.toml            the config as given (for people)
     config.json            the resolved, validated config (what resume loads)
     manifest.json          versions, seed, config digest, times, status, progress
+    manifest.prev.json     the manifest before its last update
     generations/gen_NNNNNN.parquet   one file per generation (the population after survival)
+    generations/SHA256SUMS           checksum of each committed generation file
     checkpoint.pkl         algorithm state after the last checkpointed generation
     checkpoint.prev.pkl    the previous checkpoint, kept until the next is on disk
     pareto.parquet         feasible non-dominated set, knee and compromise marked
@@ -88,28 +90,52 @@ class RunDir:
         return sorted(self.generations.glob("gen_*.parquet"))
 
     # -- manifest ---------------------------------------------------------------
-    def read_manifest(self) -> dict:
-        """The manifest; one-line errors for a folder that is not a readable run."""
-        if not self.path.is_dir():
-            raise UserError(f"{self.path}: no such run directory")
-        if not self.manifest_path.exists():
-            raise UserError(f"{self.path}: not a run directory (no manifest.json)")
-        try:
-            manifest = json.loads(self.manifest_path.read_text())
-        except (OSError, ValueError) as err:
-            raise UserError(f"{self.manifest_path}: unreadable manifest ({err})") from None
-        if not isinstance(manifest, dict) or "format" not in manifest:
-            raise UserError(f"{self.manifest_path}: not a smctune manifest (no 'format' key)")
-        if manifest["format"] > FORMAT:
-            raise UserError(
-                f"{self.manifest_path}: format {manifest['format']} is newer than this "
-                f"smctune understands ({FORMAT}); upgrade smctune"
-            )
+    @property
+    def previous_manifest_path(self) -> Path:
+        return self.path / "manifest.prev.json"
+
+    @staticmethod
+    def _parse_manifest(path: Path) -> dict:
+        manifest = json.loads(path.read_text())
+        if not isinstance(manifest, dict) or not isinstance(manifest.get("format"), int):
+            raise ValueError("not a smctune manifest (no integer 'format' key)")
         return manifest
 
+    def read_manifest(self) -> dict:
+        """The manifest (or its previous copy if it is torn); one-line errors otherwise."""
+        if not self.path.is_dir():
+            raise UserError(f"{self.path}: no such run directory")
+        if not (self.manifest_path.exists() or self.previous_manifest_path.exists()):
+            raise UserError(f"{self.path}: not a run directory (no manifest.json)")
+        problems = []
+        for path in (self.manifest_path, self.previous_manifest_path):
+            try:
+                manifest = self._parse_manifest(path)
+            except FileNotFoundError:
+                continue
+            except (OSError, ValueError) as err:
+                problems.append(f"{path.name}: {err}")
+                continue
+            if manifest["format"] > FORMAT:
+                raise UserError(
+                    f"{path}: format {manifest['format']} is newer than this "
+                    f"smctune understands ({FORMAT}); upgrade smctune"
+                )
+            if problems:
+                manifest["repaired"] = problems
+            return manifest
+        raise UserError(
+            f"{self.manifest_path}: corrupt and no intact previous copy ({'; '.join(problems)}); "
+            "cannot resume this run"
+        )
+
     def write_manifest(self, manifest: dict) -> None:
-        """Atomically replace the manifest."""
-        write_text(self.manifest_path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        """Atomically replace the manifest; the old one stays as manifest.prev.json."""
+        manifest = {k: v for k, v in manifest.items() if k != "repaired"}
+        text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+        if self.manifest_path.exists():
+            os.replace(self.manifest_path, self.previous_manifest_path)
+        write_text(self.manifest_path, text)
 
     def create(self, config_text: str, resolved: dict, manifest: dict) -> None:
         """Make a new run directory; refuse to reuse a non-empty one."""
@@ -121,11 +147,9 @@ class RunDir:
         self.write_manifest(manifest)
 
     def log(self, line: str) -> None:
-        """Append a line to the log (flushed; the log is not part of the archive)."""
+        """Append a line to the log (not fsynced: the log is not part of the archive)."""
         with open(self.log_path, "a", encoding="utf-8") as fh:
             fh.write(f"{now()} {line}\n")
-            fh.flush()
-            os.fsync(fh.fileno())
 
     def write_generation(self, gen: int, data: bytes) -> None:
         """Atomically write generation ``gen``'s parquet bytes."""

@@ -10,6 +10,7 @@ random state.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ import numpy as np
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from smctune.archive import checkpoint as ckpt_mod
+from smctune.archive import integrity
 from smctune.archive.frames import attach_results, generation_frame
 from smctune.archive.rundir import RunDir, now
 from smctune.config import Config
@@ -82,9 +84,11 @@ def run_generations(
     """
     timings = timings or Timings()
     problem = make_problem(cfg, setup, evaluator)
-    state, notes = ckpt_mod.load_latest(run)
+    state, notes = integrity.recover(run)
     for note in notes:
-        run.log(f"checkpoint: {note}")
+        run.log(f"repair: {note}")
+        print(f"tune: {run.path}: {note}", file=sys.stderr)
+    integrity.keep_sums(run, state.generation if state else -1)
     if state is None:
         algorithm = make_algorithm(cfg, setup.plant)
         algorithm.setup(
@@ -111,7 +115,9 @@ def run_generations(
         algorithm.tell(infills=pop)
         t3 = time.perf_counter()
         frame = generation_frame(algorithm.pop, gen, setup.gain_names, setup.metric_names)
-        run.write_generation(gen, parquet_bytes(frame))
+        data = parquet_bytes(frame)
+        run.write_generation(gen, data)
+        integrity.record(run, gen, data)
         if state.hv_ref is None and frame["feasible"].any():
             feas = frame.loc[frame["feasible"], objectives].to_numpy(dtype=float)
             state.hv_ref = reference_point(feas)
