@@ -20,6 +20,8 @@ import datetime as _dt
 import json
 import os
 import platform
+import shutil
+import tempfile
 from importlib import metadata
 from pathlib import Path
 
@@ -138,13 +140,20 @@ class RunDir:
         write_text(self.manifest_path, text)
 
     def create(self, config_text: str, resolved: dict, manifest: dict) -> None:
-        """Make a new run directory; refuse to reuse a non-empty one."""
-        if self.path.exists() and any(self.path.iterdir()):
+        """Make a new run directory, atomically: it appears whole or not at all."""
+        if self.path.exists():
             raise UserError(f"{self.path}: already exists; use --resume {self.path} to continue it")
-        self.generations.mkdir(parents=True, exist_ok=True)
-        write_text(self.path / "config.toml", config_text)
-        write_text(self.config_path, json.dumps(resolved, indent=2, sort_keys=True) + "\n")
-        self.write_manifest(manifest)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        staging = RunDir(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        try:
+            staging.generations.mkdir()
+            write_text(staging.path / "config.toml", config_text)
+            write_text(staging.config_path, json.dumps(resolved, indent=2, sort_keys=True) + "\n")
+            staging.write_manifest(manifest)
+            os.rename(staging.path, self.path)
+        except BaseException:
+            shutil.rmtree(staging.path, ignore_errors=True)
+            raise
 
     def log(self, line: str) -> None:
         """Append a line to the log (not fsynced: the log is not part of the archive)."""
