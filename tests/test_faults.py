@@ -150,32 +150,36 @@ def test_refused_write_is_a_clear_error_and_keeps_committed_data(
 
 
 def test_twenty_kills_at_random_moments_lose_nothing(tmp_path):
-    """SIGKILL at random moments, each followed by a resume: the archive is unchanged."""
-    gens = 24
+    """SIGKILL at random moments, each followed by a resume: the archive is unchanged.
+
+    A quarter of the kills strike at a random time during start-up; the rest
+    wait for the next committed generation and strike a random fraction of a
+    generation later (during simulation, pymoo, or the writes).
+    """
+    gens = 40
     cfg = write_tiny(tmp_path, generations=gens)
     tune("--config", cfg, "--run-id", "whole", "--quiet")
     reference = archive_bytes(tmp_path / "runs" / "whole")
     run = tmp_path / "runs" / "k"
     rng = random.Random(20261213)
     kills = landed_mid_run = 0
-    last_done = -1
     while kills < 20:
         started = (run / "manifest.json").exists()
+        before = generations_done(run)
         proc = start_tune(
             *(["--resume", run] if started else ["--config", cfg, "--run-id", "k"]), "--quiet"
         )
-        time.sleep(rng.uniform(0.2, 3.5))
-        if proc.poll() is not None:  # it finished before the kill: start over
-            assert proc.returncode == 0, proc.stderr.read().decode()
-            break
+        if rng.random() < 0.25:
+            time.sleep(rng.uniform(0.0, 1.5))
+        else:
+            wait_for_generation(run, before + 1, proc)
+            time.sleep(rng.uniform(0.0, 0.2))
+        assert proc.poll() is None, "the run finished before 20 kills; make it longer"
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         kills += 1
-        done = generations_done(run)
-        landed_mid_run += done > last_done
-        last_done = done
-    assert kills == 20, "the run finished before 20 kills; make it longer"
-    assert landed_mid_run >= 5  # kills struck while generations were being made
+        landed_mid_run += generations_done(run) > before
+    assert landed_mid_run >= 10
     assert tune("--resume", run, "--quiet").returncode == 0
     assert archive_bytes(run) == reference
     sums = (run / "generations" / "SHA256SUMS").read_text().split()
