@@ -30,7 +30,7 @@ PAPER_X0 = (math.pi / 6, 0.0, math.pi / 9, 0.0, 0.0, 0.0)
 class Section(BaseModel):
     """A config table: unknown keys are errors, models are frozen."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class PlantConfig(Section):
