@@ -31,6 +31,7 @@ sampling = "{sampling}"
 
 [execution]
 engine = "{engine}"
+threads = {threads}
 
 [archive]
 root = "{root}"
@@ -38,7 +39,12 @@ root = "{root}"
 
 
 def write_tiny(
-    tmp_path, generations=6, variant="gamultiobj", sampling="uniform", engine="reference"
+    tmp_path,
+    generations=6,
+    variant="gamultiobj",
+    sampling="uniform",
+    engine="reference",
+    threads=1,
 ):
     path = tmp_path / "tiny.toml"
     path.write_text(
@@ -47,6 +53,7 @@ def write_tiny(
             variant=variant,
             sampling=sampling,
             engine=engine,
+            threads=threads,
             root=tmp_path / "runs",
         )
     )

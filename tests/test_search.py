@@ -180,8 +180,38 @@ def test_simulate_pick_reproduces_archived_metrics(tmp_path):
         out_file = tmp_path / f"{pick}.parquet"
         tune("simulate", "--run", run, "--pick", pick, "--out", out_file)
         got = pd.read_parquet(out_file).iloc[0]
-        for name in ["itae_theta1", "itae_theta2", "itae_z", "itau", "umax", "tv_u",
-                     "final_error", "settling_time", "status"]:
+        for name in [
+            "itae_theta1",
+            "itae_theta2",
+            "itae_z",
+            "itau",
+            "umax",
+            "tv_u",
+            "final_error",
+            "settling_time",
+            "status",
+        ]:
             assert got[name] == front.loc[row, name], name
     bad = tune("simulate", "--run", run, "--pick", "99", check=False)
     assert bad.returncode == 2 and "rows 0.." in bad.stderr
+
+
+def test_local_process_pool_gives_the_same_archive(tmp_path):
+    one = write_tiny(tmp_path / "one" if (tmp_path / "one").mkdir() is None else None)
+    two = write_tiny(tmp_path / "two" if (tmp_path / "two").mkdir() is None else None, threads=2)
+    tune("--config", one, "--run-id", "r", "--quiet", "--generations", 2)
+    tune("--config", two, "--run-id", "r", "--quiet", "--generations", 2)
+    a = archive_bytes(tmp_path / "one" / "runs" / "r")
+    b = archive_bytes(tmp_path / "two" / "runs" / "r")
+    assert a == b
+
+
+def test_resume_may_change_only_execution(tmp_path):
+    cfg = write_tiny(tmp_path, generations=2)
+    tune("--config", cfg, "--run-id", "e", "--quiet")
+    run = tmp_path / "runs" / "e"
+    out = tune("--resume", run, "--set", "algorithm.seed=3", check=False)
+    assert out.returncode == 2 and "only execution" in out.stderr
+    tune("--resume", run, "--generations", 3, "--set", "execution.threads=2", "--quiet")
+    tune("--config", cfg, "--run-id", "d", "--generations", 3, "--quiet")
+    assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "d")

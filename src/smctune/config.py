@@ -246,8 +246,15 @@ class Config(Section):
         return lo, hi
 
     def digest(self) -> str:
-        """SHA-256 of the canonical resolved config (what resume compares)."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """SHA-256 of what defines a run's results (what resume compares).
+
+        Left out: ``[execution]`` and ``[archive]`` (where and how it runs: any
+        backend gives the same archive) and ``algorithm.generations`` (a run
+        can be extended).
+        """
+        data = self.model_dump(mode="json", exclude={"execution", "archive"})
+        data["algorithm"].pop("generations")
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
 

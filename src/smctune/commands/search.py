@@ -13,6 +13,7 @@ from smctune.archive.lock import RunLock
 from smctune.archive.rundir import FORMAT, RunDir, now, versions
 from smctune.errors import RunBusyError, UserError
 from smctune.evaluation import make_setup
+from smctune.execution import make_evaluator
 from smctune.tuning.loop import run_generations
 from smctune.tuning.progress import Progress, describe
 
@@ -58,8 +59,11 @@ def start_run(args) -> tuple[RunDir, config_mod.Config, int]:
 
 def open_run(args) -> tuple[RunDir, config_mod.Config, int]:
     """Open ``--resume RUN`` and check that its config still matches the manifest."""
-    if args.set:
-        raise UserError("--set cannot change a run being resumed (its config is fixed)")
+    fixed = [item for item in args.set if not item.startswith("execution.")]
+    if fixed:
+        raise UserError(
+            f"--set {fixed[0]}: a resumed run keeps its config; only execution.* may change"
+        )
     run = RunDir(args.resume)
     manifest = run.read_manifest()
     try:
@@ -67,6 +71,9 @@ def open_run(args) -> tuple[RunDir, config_mod.Config, int]:
     except (OSError, ValueError) as err:
         raise UserError(f"{run.config_path}: unreadable config ({err})") from None
     cfg = config_mod.validate(data, str(run.config_path))
+    if args.set:
+        data = config_mod.apply_overrides(data, args.set)
+        cfg = config_mod.validate(data, "--set")
     if cfg.digest() != manifest.get("config_digest"):
         raise RunBusyError(
             f"{run.config_path}: config no longer matches the manifest's digest; "
@@ -104,7 +111,8 @@ def run_search(args) -> int:
         progress_update = progress.update
         progress.update = committed
         try:
-            stats = run_generations(cfg, setup, run, target, progress)
+            with make_evaluator(cfg, setup) as evaluator:
+                stats = run_generations(cfg, setup, run, target, progress, evaluator)
         except KeyboardInterrupt:
             progress.close()
             manifest |= {"status": "interrupted", "updated": now()}

@@ -1,0 +1,73 @@
+"""The ``local`` backend and the backend factory (``[execution] backend``)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+import numpy as np
+
+from smctune.config import Config
+from smctune.evaluation import Setup, aggregate, simulate
+from smctune.execution.chunks import candidate_blocks, merge
+
+
+def _simulate_block(setup: Setup, gains: np.ndarray):
+    return simulate(setup, gains)
+
+
+class LocalEvaluator:
+    """Use the cores of this machine.
+
+    The compiled kernel runs on numba threads; the reference engine on joblib
+    processes, one contiguous candidate block each.
+    """
+
+    def __init__(self, setup: Setup, threads: int | None = None):
+        self.setup = setup
+        self.threads = threads or os.cpu_count() or 1
+        self._pool = None
+        if setup.engine == "compiled":
+            import numba
+
+            numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
+        elif self.threads > 1:
+            from joblib import Parallel
+
+            self._pool = Parallel(n_jobs=self.threads, backend="loky")
+            self._pool.__enter__()
+
+    def __call__(self, X: np.ndarray) -> dict:
+        """Per-candidate results for gains X (P, n_var)."""
+        if self._pool is None:
+            return aggregate(self.setup, simulate(self.setup, X))
+        from joblib import delayed
+
+        blocks = candidate_blocks(len(X), self.threads)
+        results = self._pool(delayed(_simulate_block)(self.setup, X[b]) for b in blocks)
+        S = self.setup.scenarios.count
+        pieces = [(b, slice(0, S), r) for b, r in zip(blocks, results, strict=True)]
+        whole = merge(pieces, len(X), S)
+        return aggregate(self.setup, whole)
+
+    def close(self) -> None:
+        """Stop the worker processes, if any."""
+        if self._pool is not None:
+            self._pool.__exit__(None, None, None)
+            self._pool = None
+
+
+@contextlib.contextmanager
+def make_evaluator(cfg: Config, setup: Setup):
+    """Context manager yielding the evaluator of ``cfg.execution``."""
+    ex = cfg.execution
+    if ex.backend == "dask":
+        from smctune.execution.dask import DaskEvaluator
+
+        evaluator = DaskEvaluator(setup, ex)
+    else:
+        evaluator = LocalEvaluator(setup, ex.threads)
+    try:
+        yield evaluator
+    finally:
+        evaluator.close()
