@@ -7,6 +7,7 @@ Exit codes (documented in docs/cli.md):
 - 2: bad input: config, gain file, run directory or command line
 - 3: the run directory is busy (locked by another tune process) or refuses the action
 - 4: the file system refused a write (disk full, read-only)
+- 5: the execution backend was lost (e.g. the Dask scheduler); the run can be resumed
 - 130: interrupted (Ctrl-C); the run can be resumed
 """
 
@@ -29,3 +30,9 @@ class StorageError(UserError):
     """The file system refused a write."""
 
     exit_code = 4
+
+
+class BackendLost(UserError):
+    """The execution backend went away mid-run; what is committed stays and can be resumed."""
+
+    exit_code = 5

@@ -11,7 +11,7 @@ from pathlib import Path
 from smctune import config as config_mod
 from smctune.archive.lock import RunLock
 from smctune.archive.rundir import FORMAT, RunDir, now, versions
-from smctune.errors import RunBusyError, UserError
+from smctune.errors import BackendLost, RunBusyError, UserError
 from smctune.evaluation import make_setup
 from smctune.execution import make_evaluator
 from smctune.tuning.loop import run_generations
@@ -113,17 +113,19 @@ def run_search(args) -> int:
         try:
             with make_evaluator(cfg, setup) as evaluator:
                 stats = run_generations(cfg, setup, run, target, progress, evaluator)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, BackendLost) as stop:
             progress.close()
             manifest |= {"status": "interrupted", "updated": now()}
             run.write_manifest(manifest)
-            run.log(f"interrupted after generation {manifest['generations_done']}")
+            done = manifest["generations_done"]
+            why = "interrupted" if isinstance(stop, KeyboardInterrupt) else f"stopped: {stop}"
+            run.log(f"{why} after generation {done}")
             print(
-                f"\ninterrupted after generation {manifest['generations_done']}; "
+                f"\ntune: {why}; generations 0..{done} are committed; "
                 f"resume with: tune --resume {run.path}",
                 file=sys.stderr,
             )
-            return 130
+            return 130 if isinstance(stop, KeyboardInterrupt) else stop.exit_code
         finally:
             signal.signal(signal.SIGTERM, previous)
         progress.close()
