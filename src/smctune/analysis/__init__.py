@@ -1,0 +1,17 @@
+"""Look at a run: load it, re-simulate members of its front, draw figures.
+
+``runs`` loads a run directory and re-simulates gain sets with full
+trajectories; ``figures`` turns both into matplotlib figures.  ``tune report``
+(:mod:`smctune.commands.report`) and notebooks/pareto_front.ipynb use only these.
+"""
+
+from smctune.analysis import figures as figures
+from smctune.analysis.runs import NOMINAL as NOMINAL
+from smctune.analysis.runs import Response as Response
+from smctune.analysis.runs import Run as Run
+from smctune.analysis.runs import hypervolume_history as hypervolume_history
+from smctune.analysis.runs import load_run as load_run
+from smctune.analysis.runs import newest_run as newest_run
+from smctune.analysis.runs import responses_frame as responses_frame
+from smctune.analysis.runs import run_reference as run_reference
+from smctune.analysis.runs import simulate as simulate

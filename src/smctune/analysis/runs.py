@@ -1,0 +1,462 @@
+"""Load a finished run and re-simulate members of its Pareto set.
+
+A :class:`Run` gives the validated config, the manifest, every generation file
+and the Pareto set of one run directory (layout in :mod:`smctune.archive.rundir`).
+:func:`simulate` re-runs gain sets under the run's config (optionally
+overridden, e.g. without disturbance) with the numpy reference engine and keeps
+the whole trajectory of each, as one :class:`Response` per gain set.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from smctune import config as config_mod
+from smctune import evaluation, linear
+from smctune import status as st
+from smctune.archive.rundir import RunDir
+from smctune.commands.pick import pick_row
+from smctune.controller import gain_names
+from smctune.errors import UserError
+from smctune.gains import from_gain_set
+from smctune.tuning.front import hypervolume, non_dominated, reference_point
+
+NOMINAL = ("scenario.disturbance.kind='none'",)  # overrides of a disturbance-free re-simulation
+
+
+def find_runs_root(start: str | Path | None = None) -> Path:
+    """The ``runs`` folder in ``start`` (default: the working directory) or its nearest parent."""
+    here = Path(start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        if (folder / "runs").is_dir():
+            return folder / "runs"
+    raise UserError(f"no runs/ folder in {here} or above it; give a run directory")
+
+
+def newest_run(root: str | Path | None = None) -> Path:
+    """The most recently created run under ``root`` (default: :func:`find_runs_root`).
+
+    Runs are ordered by the ``created`` time of their manifest (the folder's
+    modification time if the manifest has none).
+    """
+    root = Path(root) if root is not None else find_runs_root()
+    found = []
+    for manifest in root.glob("*/manifest.json"):
+        try:
+            created = json.loads(manifest.read_text()).get("created")
+        except (OSError, ValueError, AttributeError):
+            continue
+        key = created or _iso(manifest.parent.stat().st_mtime)
+        found.append((key, manifest.parent.name, manifest.parent))
+    if not found:
+        raise UserError(f"{root}: no runs (no */manifest.json)")
+    return max(found)[2]
+
+
+def _iso(timestamp: float) -> str:
+    import datetime as dt
+
+    return dt.datetime.fromtimestamp(timestamp, dt.UTC).replace(microsecond=0).isoformat()
+
+
+class Run:
+    """One run directory, read lazily.
+
+    Attributes
+    ----------
+    path : Path
+        The run directory.
+    manifest : dict
+        Its manifest.json.
+    config : smctune.config.Config
+        The resolved config the run used (config.json).
+    pareto : DataFrame
+        The feasible non-dominated set of the last generation (pareto.parquet),
+        with boolean ``knee`` and ``compromise`` columns; never empty.
+    """
+
+    def __init__(self, path: str | Path):
+        rd = RunDir(path)
+        self.path = rd.path
+        self.manifest = rd.read_manifest()
+        try:
+            raw = json.loads(rd.config_path.read_text())
+        except (OSError, ValueError) as err:
+            raise UserError(f"{rd.config_path}: unreadable run config ({err})") from None
+        self.config = config_mod.validate(raw, str(rd.config_path))
+        if not rd.pareto_path.exists():
+            raise UserError(f"{self.path}: no Pareto set yet (no pareto.parquet; resume the run)")
+        self.pareto = pd.read_parquet(rd.pareto_path)
+        if self.pareto.empty:
+            raise UserError(f"{self.path}: the Pareto set is empty (no feasible candidate)")
+        self._rundir = rd
+
+    def __repr__(self) -> str:
+        gen = self.manifest.get("generations_done", "?")
+        return (
+            f"Run({str(self.path)!r}: plant {self.config.plant.name}, {gen} generations, "
+            f"{len(self.pareto)} Pareto members)"
+        )
+
+    # -- names ------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        """The run id (the folder name)."""
+        return self.manifest.get("run_id") or self.path.name
+
+    @property
+    def objectives(self) -> list[str]:
+        """Objective column names, in order."""
+        return self.config.objective_names
+
+    @property
+    def gain_names(self) -> list[str]:
+        """Decision-variable column names, in order."""
+        return gain_names(self.config.n)
+
+    @cached_property
+    def plant(self):
+        """The plant object of the run's config."""
+        return self.config.plant.build()
+
+    # -- generations ------------------------------------------------------------
+    @property
+    def generation_files(self) -> list[Path]:
+        """The generation files, in order (generation 0 first)."""
+        return self._rundir.generation_files()
+
+    @property
+    def last_generation(self) -> int:
+        """Number of the last generation on disk."""
+        files = self.generation_files
+        if not files:
+            raise UserError(f"{self.path}: no generation files")
+        return int(files[-1].stem.split("_")[1])
+
+    def generation(self, gen: int | None = None) -> pd.DataFrame:
+        """The population after survival in generation ``gen`` (default: the last)."""
+        gen = self.last_generation if gen is None else gen
+        path = self._rundir.generation_path(gen)
+        if not path.exists():
+            raise UserError(f"{path}: no such generation file")
+        return pd.read_parquet(path)
+
+    @cached_property
+    def final_population(self) -> pd.DataFrame:
+        """The last generation's population, with a boolean ``front`` column (in pareto set)."""
+        pop = self.generation()
+        same = (self.pareto["generation"] == pop["generation"].iloc[0]).all()
+        if same:
+            pop["front"] = pop["individual"].isin(self.pareto["individual"])
+        else:  # pareto.parquet of an older generation: match by gains
+            key = self.gain_names
+            on = pop[key].merge(self.pareto[key].drop_duplicates(), how="left", indicator=True)
+            pop["front"] = (on["_merge"] == "both").to_numpy()
+        return pop
+
+    @cached_property
+    def history(self) -> pd.DataFrame:
+        """Objectives, feasibility and status of every individual of every generation."""
+        cols = ["generation", "individual", *self.objectives, "feasible", "status", "cv"]
+        frames = [pd.read_parquet(p, columns=cols) for p in self.generation_files]
+        if not frames:
+            raise UserError(f"{self.path}: no generation files")
+        return pd.concat(frames, ignore_index=True)
+
+    # -- members ------------------------------------------------------------------
+    def members(self, picks: Sequence[str | int] = ("knee", "compromise")) -> pd.DataFrame:
+        """Rows of the Pareto set named by ``picks`` (``knee``, ``compromise`` or row indices).
+
+        Returns the Pareto rows indexed by a label; a row picked twice appears
+        once, labelled with both names (e.g. ``knee = compromise``).
+        """
+        rows: dict[int, list[str]] = {}
+        n = len(self.pareto)
+        for pick in picks:
+            pick = str(pick).strip()
+            if pick not in ("knee", "compromise") and not (pick.isdigit() and int(pick) < n):
+                raise UserError(
+                    f"member {pick!r}: expected knee, compromise or a row of the Pareto set "
+                    f"(0..{n - 1})"
+                )
+            row = pick_row(self.pareto, pick, str(self.path))
+            label = pick if pick in ("knee", "compromise") else f"pareto[{row}]"
+            rows.setdefault(row, [])
+            if label not in rows[row]:
+                rows[row].append(label)
+        out = self.pareto.loc[list(rows)].copy()
+        out.index = [" = ".join(names) for names in rows.values()]
+        out.insert(0, "row", list(rows))
+        return out
+
+    def gain_set(self, name: str) -> pd.DataFrame:
+        """One-row gain table of the config's named gain set (e.g. ``paper_table2``)."""
+        return from_gain_set(self.config, name, self.gain_names)
+
+    def gain_sets(self, names: Sequence[str] | None = None) -> pd.DataFrame:
+        """Gain table of several named gain sets (default: all of the config's; may be empty)."""
+        names = list(self.config.gain_sets) if names is None else list(names)
+        frames = [self.gain_set(name) for name in names]
+        return pd.concat(frames) if frames else pd.DataFrame(columns=self.gain_names)
+
+    def front_table(self) -> pd.DataFrame:
+        """The Pareto set as a table: a ``mark`` column, objectives, effort metrics, gains."""
+        p = self.pareto
+        mark = np.where(p["knee"] & p["compromise"], "knee, compromise", "")
+        mark = np.where(p["knee"] & ~p["compromise"], "knee", mark)
+        mark = np.where(~p["knee"] & p["compromise"], "compromise", mark)
+        cols = [*self.objectives, "itau", "umax", "tv_u", "settling_time", "final_error"]
+        out = p[cols + self.gain_names].copy()
+        out.insert(0, "mark", mark)
+        out.index.name = "row"
+        return out
+
+    def config_override(self, overrides: Sequence[str]) -> config_mod.Config:
+        """The run's config with ``--set``-style overrides applied."""
+        if not overrides:
+            return self.config
+        data = config_mod.apply_overrides(self.config.model_dump(mode="json"), list(overrides))
+        return config_mod.validate(data, "override")
+
+
+def load_run(path: str | Path | None = None, root: str | Path | None = None) -> Run:
+    """The run in ``path``, or the newest run under ``root`` when ``path`` is None."""
+    return Run(path if path is not None else newest_run(root))
+
+
+# -- hypervolume -----------------------------------------------------------------
+
+
+def run_reference(run: Run) -> np.ndarray:
+    """Hypervolume reference (log10 objective space) from every feasible individual of the run.
+
+    It is :func:`smctune.tuning.front.reference_point` of the feasible objective
+    vectors of all generations together: one decade beyond the worst feasible
+    value seen in the whole run.  With one reference for all generations the
+    hypervolumes of different generations are comparable.  (The search's own
+    log uses the first feasible generation as reference, so its numbers differ.)
+    """
+    h = run.history
+    F = h.loc[h["feasible"], run.objectives].to_numpy(dtype=float)
+    if not len(F):
+        F = run.pareto[run.objectives].to_numpy(dtype=float)
+    return reference_point(F)
+
+
+def hypervolume_history(run: Run) -> pd.DataFrame:
+    """Per generation: population size, feasible count, first-front size and hypervolume.
+
+    The hypervolume is that of the feasible non-dominated set in log10
+    objective space against :func:`run_reference`; the frame's
+    ``attrs["reference"]`` holds that reference (log10 values).
+    """
+    ref = run_reference(run)
+    rows = []
+    for gen, g in run.history.groupby("generation", sort=True):
+        F = g.loc[g["feasible"], run.objectives].to_numpy(dtype=float)
+        front = F[non_dominated(F)] if len(F) else F
+        rows.append(
+            {
+                "generation": int(gen),
+                "size": len(g),
+                "feasible": int(g["feasible"].sum()),
+                "front_size": len(front),
+                "hypervolume": hypervolume(front, ref) if len(front) else 0.0,
+            }
+        )
+    out = pd.DataFrame(rows)
+    out.attrs["reference"] = ref
+    return out
+
+
+# -- re-simulation ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Response:
+    """The recorded closed-loop response of one gain set under one condition.
+
+    Attributes
+    ----------
+    name : str
+        Which gain set: ``knee``, ``pareto[3]``, ``paper_table2``, ...
+    condition : str
+        The disturbance it ran under, in words (e.g. ``smooth disturbance, seed 3``).
+    run : str
+        Name of the run whose config was used.
+    gains : Series
+        The gains, by name.
+    metrics : Series
+        Metrics of :func:`smctune.simulate.metric_names`, ``status``, ``t_fail``
+        (s, NaN if it survived) and ``zero_dyn_max_re`` (1/s, > 0: the
+        linearised loop on s = 0 is unstable).
+    t : ndarray (N+1,)
+        Time, s.
+    x : ndarray (N+1, 2n)
+        State [q1, q1', q2, q2', ...] (rad, rad/s or m, m/s); NaN after a failure.
+    u, s, vhat : ndarray (N+1,)
+        Control force (N), sliding variable and adaptive gain v̂.
+    d : ndarray (N+1, n)
+        Disturbance on each channel's acceleration.
+    coordinates, units : tuple of str
+        The plant's coordinate names and units, in state order.
+    scenario : int
+        Which scenario (of ``scenario_count``) this is.
+    limits : dict
+        ``angle_limit`` (rad) and ``rail_limit`` (m) of the config.
+    """
+
+    name: str
+    condition: str
+    run: str
+    gains: pd.Series
+    metrics: pd.Series
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    vhat: np.ndarray
+    d: np.ndarray
+    coordinates: tuple[str, ...]
+    units: tuple[str, ...]
+    scenario: int
+    scenario_count: int
+    limits: dict
+
+    @property
+    def status(self) -> str:
+        """``ok`` or the failure status of this scenario."""
+        return str(self.metrics["status"])
+
+    @property
+    def t_fail(self) -> float:
+        """Failure time (s), NaN if it survived."""
+        return float(self.metrics["t_fail"])
+
+    @property
+    def failed(self) -> bool:
+        """True when the simulation stopped early."""
+        return self.status != "ok"
+
+    @property
+    def last_valid(self) -> int:
+        """Index of the last sample before the failure (the last sample if it survived)."""
+        good = np.flatnonzero(np.isfinite(self.x).all(axis=1))
+        return int(good[-1]) if len(good) else 0
+
+    def coordinate(self, name: str) -> tuple[np.ndarray, np.ndarray, str]:
+        """Position and velocity of coordinate ``name`` and its unit."""
+        i = self.coordinates.index(name)
+        return self.x[:, 2 * i], self.x[:, 2 * i + 1], self.units[i]
+
+    def outcome(self) -> str:
+        """One phrase: ``ok`` or e.g. ``angle at 0.264 s``."""
+        return "ok" if not self.failed else f"{self.status} at {self.t_fail:.3g} s"
+
+
+def describe_condition(cfg: config_mod.Config) -> str:
+    """The disturbance of a config in a few words."""
+    d = cfg.scenario.disturbance
+    if d.kind == "none":
+        return "no disturbance"
+    return f"{d.kind} disturbance, seed {d.seed}"
+
+
+def simulate(
+    run: Run,
+    table: pd.DataFrame,
+    overrides: Sequence[str] = (),
+    scenario: int = 0,
+) -> list[Response]:
+    """Re-simulate each row of a gain table under the run's config.
+
+    Parameters
+    ----------
+    table : DataFrame
+        One row per gain set, columns :attr:`Run.gain_names` (extra columns
+        are ignored), index = names (as from :meth:`Run.members`).
+    overrides : sequence of str
+        ``--set``-style config overrides, e.g. :data:`NOMINAL`.
+    scenario : int
+        Which of the config's scenarios to keep (the metrics are of that scenario).
+
+    Returns
+    -------
+    list of Response, in table order.  Uses the reference engine, whatever
+    engine the run used (it is the definition; the compiled kernel matches it).
+    """
+    if table.empty:
+        return []
+    cfg = run.config_override(overrides)
+    setup = evaluation.make_setup(cfg)
+    count = setup.scenarios.count
+    if not 0 <= scenario < count:
+        raise UserError(f"scenario {scenario}: the config has scenarios 0..{count - 1}")
+    names = setup.gain_names
+    X = table[names].to_numpy(dtype=float)
+    res = evaluation.simulate(setup, X, record=True)
+    tr = res.trajectory
+    n2 = 2 * setup.plant.n
+    condition = describe_condition(cfg)
+    sc = cfg.scenario
+    out = []
+    for p, label in enumerate(table.index):
+        metrics = {m: float(res.metrics[m][p, scenario]) for m in setup.metric_names}
+        metrics["status"] = st.NAMES[int(res.status[p, scenario])]
+        metrics["t_fail"] = float(res.t_fail[p, scenario])
+        poles = linear.zero_dynamics_poles(setup.plant, X[p, :n2], X[p, n2])
+        metrics["zero_dyn_max_re"] = float(poles.real.max())
+        out.append(
+            Response(
+                name=str(label),
+                condition=condition,
+                run=run.name,
+                gains=pd.Series(X[p], index=names),
+                metrics=pd.Series(metrics, dtype=object),
+                t=tr["t"],
+                x=tr["x"][p, scenario],
+                u=tr["u"][p, scenario],
+                s=tr["s"][p, scenario],
+                vhat=tr["vhat"][p, scenario],
+                d=tr["d"][scenario],
+                coordinates=tuple(setup.plant.coordinates),
+                units=tuple(setup.plant.units),
+                scenario=scenario,
+                scenario_count=count,
+                limits={"angle_limit": sc.angle_limit, "rail_limit": sc.rail_limit},
+            )
+        )
+    return out
+
+
+def responses_frame(responses: Sequence[Response]) -> pd.DataFrame:
+    """Gains and metrics of responses, one row each (index: name, or name and condition)."""
+    conditions = {r.condition for r in responses}
+    rows, index = [], []
+    for r in responses:
+        rows.append(pd.concat([r.metrics, r.gains]))
+        index.append(r.name if len(conditions) == 1 else f"{r.name}, {r.condition}")
+    frame = pd.DataFrame(rows, index=index)
+    first = ["status", "t_fail", "zero_dyn_max_re"]
+    frame = frame[first + [c for c in frame.columns if c not in first]]
+    for col in frame.columns:
+        if col != "status":
+            frame[col] = pd.to_numeric(frame[col])
+    return frame
+
+
+def is_log_scale(values: np.ndarray) -> bool:
+    """True when positive finite ``values`` span a decade or more (a log axis reads better)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v) or (v <= 0).any():
+        return False
+    return math.log10(v.max() / v.min()) >= 1.0
