@@ -1,0 +1,215 @@
+"""``tune report``, the analysis library and the notebook, on a tiny run."""
+
+import json
+import shutil
+
+import matplotlib.image as mpimg
+import nbformat
+import numpy as np
+import pandas as pd
+import pytest
+from nbclient import NotebookClient
+
+from conftest import ROOT, TABLE2
+from search_helpers import tune, write_tiny
+from smctune.analysis import figures as fg
+from smctune.analysis import hypervolume_history, load_run, newest_run, run_reference, simulate
+from smctune.cli import main as cli_main
+from smctune.controller import gain_names
+from smctune.tuning.front import reference_point
+
+NOTEBOOK = ROOT / "notebooks" / "pareto_front.ipynb"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+GAIN_SET = "\n[gain_sets.paper_table2]\n" + "\n".join(
+    f"{name} = {value}" for name, value in zip(gain_names(3), TABLE2, strict=True)
+)
+FIGURES = [
+    "front_3d",
+    "front_pairs",
+    "convergence",
+    "gains_parallel",
+    "sliding_surface",
+    "adaptive_parameter",
+    "state_theta1",
+    "state_theta2",
+    "state_z",
+    "control",
+    "nominal_vs_disturbed",
+    "gain_set_paper_table2",
+]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """One generation of 16: a front of a few members, failed and infeasible individuals,
+    and the paper's Table 2 as a gain set (T = 1 s, dt = 2 ms)."""
+    folder = tmp_path_factory.mktemp("report")
+    config = write_tiny(folder, generations=1)
+    config.write_text(config.read_text() + GAIN_SET + "\n")
+    tune("--config", config, "--run-id", "tiny", "--quiet")
+    return folder / "runs" / "tiny"
+
+
+@pytest.fixture(scope="module")
+def reported(tiny_run):
+    out = tune("report", tiny_run, "--members", "knee,compromise,0")
+    return tiny_run / "report", out
+
+
+def test_report_writes_every_figure(reported):
+    folder, out = reported
+    assert out.returncode == 0, out.stderr
+    for name in FIGURES:
+        path = folder / f"{name}.png"
+        assert path.exists(), f"{name}.png missing"
+        data = path.read_bytes()
+        assert data[:8] == PNG_SIGNATURE
+        assert len(data) > 20_000, f"{name}.png is suspiciously small ({len(data)} bytes)"
+        image = mpimg.imread(path)
+        assert image.ndim == 3 and image.shape[0] > 300 and image.shape[1] > 500
+        assert image[..., :3].std() > 0.02, f"{name}.png looks blank"
+    assert sorted(p.stem for p in folder.glob("*.png")) == sorted(FIGURES)
+
+
+def test_report_markdown(reported, tiny_run):
+    folder, _ = reported
+    text = (folder / "report.md").read_text()
+    front = pd.read_parquet(tiny_run / "pareto.parquet")
+    knee = front[front["knee"]].iloc[0]
+    for name in gain_names(3):
+        assert f"{knee[name]:.4g}" in text, name
+    assert "paper_table2" in text and "`angle`" in text and "does not survive" in text
+    assert "zero dynamics are unstable" in text
+    for name in FIGURES:
+        assert f"({name}.png)" in text
+    assert "Traceback" not in text
+
+
+def test_report_replaces_its_own_files(tiny_run, reported, tmp_path):
+    run = tmp_path / "copy"
+    shutil.copytree(tiny_run, run)
+    folder = run / "report"
+    stale = folder / "gain_set_old.png"
+    stale.write_bytes(PNG_SIGNATURE)
+    # a second report with the knee only: its own files again, stale ones gone
+    assert cli_main(["report", str(run), "--members", "knee"]) == 0
+    assert not stale.exists()
+    assert (folder / "gain_set_paper_table2.png").exists()
+    assert "pareto[0]" not in (folder / "report.md").read_text()
+
+
+def _not_a_run(tmp_path):
+    (tmp_path / "empty").mkdir()
+    return [str(tmp_path / "empty")]
+
+
+def _unfinished(tmp_path, run):
+    copy = tmp_path / "unfinished"
+    shutil.copytree(run, copy, ignore=shutil.ignore_patterns("report"))
+    (copy / "pareto.parquet").unlink()
+    return [str(copy)]
+
+
+def _empty_front(tmp_path, run):
+    copy = tmp_path / "empty_front"
+    shutil.copytree(run, copy, ignore=shutil.ignore_patterns("report"))
+    front = pd.read_parquet(copy / "pareto.parquet")
+    front.iloc[:0].to_parquet(copy / "pareto.parquet")
+    return [str(copy)]
+
+
+BAD = {
+    "missing run dir": (lambda tmp, run: [str(tmp / "nope")], "no such run directory"),
+    "not a run": (lambda tmp, run: _not_a_run(tmp), "not a run directory"),
+    "no pareto set": (_unfinished, "no Pareto set"),
+    "empty pareto set": (_empty_front, "Pareto set is empty"),
+    "unknown gain set": (
+        lambda tmp, run: [str(run), "--gain-set", "nope"],
+        "gain set 'nope' is not in the config",
+    ),
+    "bad member": (lambda tmp, run: [str(run), "--members", "knee,99"], "member '99'"),
+    "no member": (lambda tmp, run: [str(run), "--members", ","], "--members"),
+    "no argument": (lambda tmp, run: [], "tune report"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_is_one_line(case, tmp_path, tiny_run, capsys):
+    make, expected = BAD[case]
+    argv = make(tmp_path, tiny_run)
+    assert cli_main(["report", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("tune: error: "), err
+    assert expected in err and "Traceback" not in err
+
+
+def test_bad_input_from_the_console(tmp_path):
+    out = tune("report", tmp_path / "nope", check=False)
+    assert out.returncode == 2
+    assert out.stderr.count("\n") == 1 and "no such run directory" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_library(tiny_run, tmp_path):
+    run = load_run(tiny_run)
+    assert newest_run(tiny_run.parent) == tiny_run
+    # one hypervolume reference for the whole run: worst feasible value + one decade
+    history = run.history
+    F = history.loc[history["feasible"], run.objectives].to_numpy(float)
+    np.testing.assert_allclose(run_reference(run), reference_point(F))
+    hv = hypervolume_history(run)
+    assert list(hv["generation"]) == [0, 1]
+    assert (hv["hypervolume"][hv["feasible"] > 0] > 0).all()
+    # a row picked twice appears once, with both names
+    same = run.pareto.index[run.pareto["knee"]][0]
+    members = run.members(["knee", str(same)])
+    assert list(members.index) == [f"knee = pareto[{same}]"]
+    # Table 2 fails on this model, and the figures say so
+    responses = simulate(run, pd.concat([members[run.gain_names], run.gain_set("paper_table2")]))
+    knee, table2 = responses
+    assert knee.status == "ok" and table2.status == "angle"
+    assert 0.2 < table2.t_fail < 0.3
+    assert np.isnan(table2.x[-1]).all() and np.isfinite(table2.x[table2.last_valid]).all()
+    fig = fg.state(responses, "theta1")
+    assert "paper_table2: angle at 0.264 s" in [
+        t.get_text() for t in fig.axes[0].get_legend().texts
+    ]
+    # nominal re-simulation: the same gains without disturbance
+    nominal = simulate(run, members, overrides=["scenario.disturbance.kind='none'"])[0]
+    assert nominal.condition == "no disturbance" and not np.any(nominal.d) and np.any(knee.d)
+    assert nominal.metrics["itae_theta1"] != knee.metrics["itae_theta1"]
+    assert fg.save(fg.overview([knee, nominal]), tmp_path / "o.png").stat().st_size > 20_000
+
+
+def test_notebook_is_committed_without_outputs():
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    assert "parameters" in first.metadata.get("tags", [])
+    assert "RUN = None" in first.source
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            assert cell.outputs == [] and cell.execution_count is None
+    raw = json.loads(NOTEBOOK.read_text())
+    assert all("outputs" not in c or c["outputs"] == [] for c in raw["cells"])
+
+
+def test_notebook_runs_end_to_end(tiny_run, tmp_path):
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    first.source = first.source.replace("RUN = None", f"RUN = {str(tiny_run)!r}", 1)
+    client = NotebookClient(
+        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()  # raises CellExecutionError if any cell fails
+    images = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.outputs
+        if "image/png" in o.get("data", {})
+    ]
+    assert len(images) >= 12
+    errors = [
+        o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
+    ]
+    assert not errors
