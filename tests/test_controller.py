@@ -151,3 +151,38 @@ def test_trajectory_metrics_agree_with_accumulated_ones(plant):
     itae = np.sum(0.5 * np.diff(t) * (t[1:] * np.abs(q0[1:]) + t[:-1] * np.abs(q0[:-1])))
     name = f"itae_{plant.coordinates[0]}"
     assert res.metrics[name][0, 0] == pytest.approx(itae, rel=1e-12)
+
+
+def test_batched_zero_dynamics_match_the_single_design(rng):
+    from smctune.linear import linearise, zero_dynamics_max_re
+
+    plant = DoubleInvertedPendulum()
+    G = np.vstack([TABLE2, placed(plant), rng.uniform(-5, 5, (5, 10))])
+    G[:, 6] = np.abs(G[:, 6]) + 0.1
+    A, b = linearise(plant)
+    batch = zero_dynamics_max_re(A, b, G)
+    for g, got in zip(G, batch, strict=True):
+        want = zero_dynamics_poles(plant, g[:6], g[6]).real.max()
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
+    assert batch[0] == pytest.approx(12.48, abs=0.05) and batch[1] == pytest.approx(-2.0)
+    no_surface = np.r_[0.0, 0, 0, 0, 0, 0, 1, 1, 1, 1][None]
+    assert np.isnan(zero_dynamics_max_re(A, b, no_surface)[0])
+
+
+def test_constraint_values_grade_survival_and_squash_excess():
+    from smctune.tuning.problem import constraint_values
+
+    res = {
+        "status": np.array([st.OK, st.OK, st.ANGLE, st.OK]),
+        "t_fail": np.array([np.nan, np.nan, 2.5, np.nan]),
+        "itau": np.array([10.0, 1e9, 1.0, 10.0]),
+        "umax": np.array([50.0, 1e9, 1.0, 50.0]),
+        "final_error": np.array([0.01, 9.0, 0.1, 0.01]),
+        "zero_dyn_max_re": np.array([-1.0, 5.0, 3.0, np.nan]),
+    }
+    bounds = {"itau": 20.0, "umax": 100.0, "final_error": 0.05, "zero_dynamics_margin": 0.1}
+    G = constraint_values(res, bounds, t_final=10.0)
+    assert np.all(G[0] <= 0)  # feasible
+    assert 0 < G[1].clip(min=0).sum() < 1  # survives: violation below any failure's
+    assert G[2].clip(min=0).sum() == pytest.approx(1.75) and np.all(G[2, :4] == 0)
+    assert G[3, 3] > 0  # no sliding dynamics counts as unstable

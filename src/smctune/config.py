@@ -124,6 +124,8 @@ class ConstraintsConfig(Section):
     itau_max: PositiveFloat = 50.0  # N s^2, bound on int t |u| dt
     umax_max: PositiveFloat = 100.0  # N, bound on max |u|
     final_error_max: PositiveFloat | None = None  # rad or m; not in the paper, off by default
+    # 1/s: require max Re of the linearised sliding dynamics <= -margin; not in the paper
+    zero_dynamics_margin: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
     aggregate: Literal["mean", "max"] = "max"
 
 

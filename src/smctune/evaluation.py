@@ -21,6 +21,7 @@ from smctune.config import Config
 from smctune.controller import ControllerOptions, gain_names
 from smctune.disturbance import DisturbanceSpec
 from smctune.engines import get_engine
+from smctune.linear import linearise, zero_dynamics_max_re
 from smctune.plants import Plant
 from smctune.scenarios import Scenarios, build_scenarios
 from smctune.simulate import Limits, SimResult, metric_names
@@ -38,6 +39,7 @@ class Setup:
     objectives: tuple[str, ...]
     objective_aggregate: str
     constraint_aggregate: str
+    linearisation: tuple[np.ndarray, np.ndarray]  # A (2n, 2n), b (2n,) at upright, nominal
 
     @property
     def gain_names(self) -> list[str]:
@@ -46,8 +48,17 @@ class Setup:
 
     @property
     def metric_names(self) -> list[str]:
-        """Per-candidate metric names."""
+        """Per-scenario metric names of the simulator."""
         return metric_names(self.plant)
+
+    @property
+    def candidate_columns(self) -> list[str]:
+        """Per-candidate result columns: the metrics and ``zero_dyn_max_re``."""
+        return [*metric_names(self.plant), "zero_dyn_max_re"]
+
+    def zero_dynamics(self, gains: np.ndarray) -> np.ndarray:
+        """Largest real part (1/s) of each candidate's linearised sliding dynamics (P,)."""
+        return zero_dynamics_max_re(*self.linearisation, gains)
 
 
 def disturbance_spec(cfg: Config, plant: Plant) -> DisturbanceSpec:
@@ -85,6 +96,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         objectives=tuple(cfg.objective_names),
         objective_aggregate=cfg.objectives.aggregate,
         constraint_aggregate=cfg.constraints.aggregate,
+        linearisation=linearise(plant),
     )
 
 
@@ -121,3 +133,8 @@ def aggregate(setup: Setup, result: SimResult) -> dict[str, np.ndarray]:
 def evaluate(setup: Setup, gains: np.ndarray) -> dict[str, np.ndarray]:
     """Simulate and aggregate: per-candidate metric columns, ``status`` codes and ``t_fail``."""
     return aggregate(setup, simulate(setup, gains))
+
+
+def candidate_results(setup: Setup, gains: np.ndarray, simulated: dict) -> dict:
+    """Per-candidate results of a backend plus ``zero_dyn_max_re`` (computed here, cheaply)."""
+    return simulated | {"zero_dyn_max_re": setup.zero_dynamics(gains)}

@@ -82,3 +82,33 @@ def zero_dynamics_poles(plant: Plant, c: np.ndarray, lam: float, params=None) ->
     A, b = linearise(plant, params=params)
     K = c @ (A + lam * np.eye(A.shape[0])) / (c @ b)
     return np.linalg.eigvals(A - np.outer(b, K))
+
+
+def zero_dynamics_max_re(A: np.ndarray, b: np.ndarray, gains: np.ndarray) -> np.ndarray:
+    """Largest real part (1/s) of the sliding dynamics of each candidate, batched.
+
+    Parameters
+    ----------
+    A, b : ndarray (2n, 2n), (2n,)
+        Linearisation at upright (:func:`linearise`).
+    gains : ndarray (P, 2n + 4)
+        Gain vectors; only c and lam enter.
+
+    Returns
+    -------
+    ndarray (P,)
+        > 0 means these gains cannot stabilise the plant near upright; NaN
+        where c b = 0 (no sliding dynamics).
+    """
+    gains = np.atleast_2d(np.asarray(gains, dtype=float))
+    n2 = A.shape[0]
+    c, lam = gains[:, :n2], gains[:, n2]
+    cb = c @ b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = (c @ A + lam[:, None] * c) / cb[:, None]
+    Acl = A[None] - b[None, :, None] * K[:, None, :]
+    out = np.full(len(gains), np.nan)
+    ok = np.isfinite(K).all(axis=1)
+    if ok.any():
+        out[ok] = np.linalg.eigvals(Acl[ok]).real.max(axis=1)
+    return out

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 
 from smctune import config as config_mod
-from smctune import evaluation, gains, linear
+from smctune import evaluation, gains
 from smctune import status as st
 from smctune.errors import UserError
 from smctune.io import write_parquet
@@ -21,17 +21,13 @@ def _candidates(args, cfg, names) -> pd.DataFrame:
 
 def results_frame(setup, table: pd.DataFrame) -> pd.DataFrame:
     """Gains plus aggregated metrics, status names and zero-dynamics stability per row."""
-    res = evaluation.evaluate(setup, table.to_numpy())
+    X = table.to_numpy()
+    res = evaluation.candidate_results(setup, X, evaluation.evaluate(setup, X))
     out = table.copy()
-    for name in setup.metric_names:
+    for name in setup.candidate_columns:
         out[name] = res[name]
     out["status"] = st.names(res["status"])
     out["t_fail"] = res["t_fail"]
-    n2 = 2 * setup.plant.n
-    out["zero_dyn_max_re"] = [
-        linear.zero_dynamics_poles(setup.plant, row[:n2], row[n2]).real.max()
-        for row in table.to_numpy()
-    ]
     return out
 
 

@@ -52,7 +52,12 @@ class Timings:
 def make_problem(cfg: Config, setup: Setup, evaluator=None) -> TuningProblem:
     """The pymoo problem of ``cfg``."""
     c = cfg.constraints
-    limits = {"itau": c.itau_max, "umax": c.umax_max, "final_error": c.final_error_max}
+    limits = {
+        "itau": c.itau_max,
+        "umax": c.umax_max,
+        "final_error": c.final_error_max,
+        "zero_dynamics_margin": c.zero_dynamics_margin,
+    }
     return TuningProblem(setup, cfg.bounds(), limits, evaluator)
 
 
@@ -114,7 +119,7 @@ def run_generations(
         t2 = time.perf_counter()
         algorithm.tell(infills=pop)
         t3 = time.perf_counter()
-        frame = generation_frame(algorithm.pop, gen, setup.gain_names, setup.metric_names)
+        frame = generation_frame(algorithm.pop, gen, setup.gain_names, setup.candidate_columns)
         data = parquet_bytes(frame)
         run.write_generation(gen, data)
         integrity.record(run, gen, data)

@@ -5,9 +5,12 @@ Objectives: the ITAE metrics of ``[objectives]`` (minimised).
 Inequality constraints (G <= 0 is feasible), see docs/algorithm.md:
 
 - ``g_itau``, ``g_umax``, ``g_final``: relative excess itau / itau_max - 1
-  (umax and final_error alike) while within bounds; an excess v > 0 is
-  squashed to v / (3 (1 + v)) < 1/3, so that any surviving candidate has a
-  total violation below 1.  ``g_final`` is 0 when ``final_error_max`` is unset;
+  (umax and final_error alike) while within bounds;
+- ``g_zero``: zero_dyn_max_re + zero_dynamics_margin (1/s): the linearised
+  sliding dynamics must be stable with that margin;
+- an excess v > 0 of these is squashed to v / (4 (1 + v)) < 1/4, so that any
+  surviving candidate has a total violation below 1.  ``g_final`` and
+  ``g_zero`` are 0 when their bound is unset;
 - ``g_stability``: 0 if every scenario survives, else 1 + (T - t_fail) / T,
   in [1, 2]: longer survival is better, so the search climbs toward stability.
   A failed candidate's effort constraints are not counted (its integrals
@@ -20,10 +23,10 @@ import numpy as np
 from pymoo.core.problem import Problem
 
 from smctune import status as st
-from smctune.evaluation import Setup, evaluate
+from smctune.evaluation import Setup, candidate_results, evaluate
 
-CONSTRAINTS = ("g_itau", "g_umax", "g_final", "g_stability")
-SOFT = 3  # constraints on surviving candidates, each squashed below 1 / SOFT
+CONSTRAINTS = ("g_itau", "g_umax", "g_final", "g_zero", "g_stability")
+SOFT = 4  # constraints on surviving candidates, each squashed below 1 / SOFT
 
 
 def squash(excess: np.ndarray) -> np.ndarray:
@@ -35,10 +38,11 @@ def squash(excess: np.ndarray) -> np.ndarray:
 
 
 def constraint_values(res: dict, bounds: dict, t_final: float) -> np.ndarray:
-    """G (P, 4) from per-candidate results, in :data:`CONSTRAINTS` order.
+    """G (P, 5) from per-candidate results, in :data:`CONSTRAINTS` order.
 
     ``bounds`` maps ``itau``, ``umax`` and ``final_error`` to their upper
-    bounds (``final_error`` may be None: no constraint).
+    bounds and ``zero_dynamics_margin`` to the required stability margin (1/s);
+    ``final_error`` and ``zero_dynamics_margin`` may be None: no constraint.
     """
     failed = res["status"] != st.OK
     cols = []
@@ -48,6 +52,12 @@ def constraint_values(res: dict, bounds: dict, t_final: float) -> np.ndarray:
             cols.append(np.zeros(len(failed)))
             continue
         cols.append(np.where(failed, 0.0, squash(res[name] / bound - 1.0)))
+    margin = bounds.get("zero_dynamics_margin")
+    if margin is None:
+        cols.append(np.zeros(len(failed)))
+    else:
+        excess = np.nan_to_num(res["zero_dyn_max_re"], nan=np.inf) + margin
+        cols.append(np.where(failed, 0.0, squash(excess)))
     survival = np.where(failed, 1.0 + (t_final - np.nan_to_num(res["t_fail"])) / t_final, 0.0)
     return np.column_stack([*cols, survival])
 
@@ -76,7 +86,8 @@ class TuningProblem(Problem):
         self.last_results: dict | None = None
 
     def _evaluate(self, X, out, *args, **kwargs):
-        res = self.evaluator(np.asarray(X, dtype=float))
+        X = np.asarray(X, dtype=float)
+        res = candidate_results(self.setup, X, self.evaluator(X))
         self.last_results = res
         out["F"] = np.column_stack([res[name] for name in self.setup.objectives])
         out["G"] = constraint_values(res, self.limits, self.setup.scenarios.t_final)
