@@ -158,7 +158,7 @@ def test_batched_zero_dynamics_match_the_single_design(rng):
 
     plant = DoubleInvertedPendulum()
     G = np.vstack([TABLE2, placed(plant), rng.uniform(-5, 5, (5, 10))])
-    G[:, 6] = np.abs(G[:, 6]) + 0.1
+    G[2:, 6] = np.abs(G[2:, 6]) + 0.1
     A, b = linearise(plant)
     batch = zero_dynamics_max_re(A, b, G)
     for g, got in zip(G, batch, strict=True):
