@@ -59,7 +59,7 @@ def _truncate(path, how):
 TARGETS = {
     "last generation": lambda run: run / "generations" / "gen_000004.parquet",
     "middle generation": lambda run: run / "generations" / "gen_000001.parquet",
-    "checkpoint": lambda run: run / "checkpoint.pkl",
+    "checkpoint": lambda run: run / "checkpoint.json",
     "manifest": lambda run: run / "manifest.json",
 }
 
@@ -77,8 +77,8 @@ def test_torn_file_is_detected_and_recovered(tmp_path, whole, capsys, target, ho
 def test_both_checkpoints_torn_restart_from_scratch(tmp_path, whole):
     cfg, reference = whole
     run = _partial(tmp_path, cfg)
-    _truncate(run / "checkpoint.pkl", "half")
-    _truncate(run / "checkpoint.prev.pkl", "few")
+    _truncate(run / "checkpoint.json", "half")
+    _truncate(run / "checkpoint.prev.json", "few")
     assert cli.main(["--resume", str(run), "--generations", "6", "--quiet"]) == 0
     assert archive_bytes(run) == reference
     assert "recomputing the run from generation 0" in (run / "log.txt").read_text()

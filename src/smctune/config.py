@@ -173,10 +173,9 @@ class ExecutionConfig(Section):
 
 
 class ArchiveConfig(Section):
-    """``[archive]``: where runs go and how often the checkpoint is written."""
+    """``[archive]``: where runs go."""
 
     root: str = "runs"
-    checkpoint_seconds: Annotated[float, Field(ge=0)] = 0.0  # 0: every generation
 
 
 class Config(Section):

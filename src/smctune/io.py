@@ -53,9 +53,16 @@ def write_text(path: str | Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
-def parquet_bytes(frame: pd.DataFrame) -> bytes:
-    """Serialise a frame to parquet bytes, deterministically (no pandas index, no timestamps)."""
-    table = pa.Table.from_pandas(frame, preserve_index=False)
+def parquet_bytes(frame: pd.DataFrame | dict) -> bytes:
+    """Serialise a frame (or a dict of columns) to parquet bytes, deterministically.
+
+    No pandas index and no schema metadata are stored, so equal data gives
+    equal bytes.
+    """
+    if isinstance(frame, dict):
+        table = pa.table({k: pa.array(v) for k, v in frame.items()})
+    else:
+        table = pa.Table.from_pandas(frame, preserve_index=False)
     table = table.replace_schema_metadata(None)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd", write_statistics=True)

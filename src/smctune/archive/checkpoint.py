@@ -1,42 +1,39 @@
-"""Checkpoints: the pickled algorithm after a committed generation.
+"""Checkpoints: the loop state after a committed generation.
 
-The problem (with its scenario arrays) is rebuilt from the config on resume,
-so it is detached before pickling.  The previous checkpoint is kept until the
-new one is on disk, so a kill at any moment leaves at least one whole
-checkpoint.
+The population itself is not stored here: generation file ``generation``
+holds it whole (:func:`smctune.archive.frames.population_from_frame`).  A
+checkpoint adds what the file cannot: the random generator's state, pymoo's
+iteration counter and the hypervolume reference.  It is a small JSON document
+behind a header with the SHA-256 of its payload; the previous checkpoint is
+kept until the new one is on disk.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
-import pickle
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 from smctune.archive.rundir import RunDir
 from smctune.io import write_bytes
 
-MAGIC = b"SMCTUNE-CKPT-1\n"
+MAGIC = b"SMCTUNE-CKPT-2\n"
 
 
 @dataclass
 class Checkpoint:
-    """Algorithm state after generation ``generation``, plus loop state."""
+    """Loop state after generation ``generation`` (-1: nothing done yet)."""
 
     generation: int
-    algorithm: object
-    hv_ref: object = None
+    n_iter: int
+    rng_state: dict
+    hv_ref: list | None = None
 
 
 def dumps(ckpt: Checkpoint) -> bytes:
     """Serialise with a header and a SHA-256 of the payload, so corruption is detected."""
-    algorithm = ckpt.algorithm
-    problem = algorithm.problem
-    algorithm.problem = None
-    try:
-        payload = pickle.dumps(ckpt, protocol=pickle.HIGHEST_PROTOCOL)
-    finally:
-        algorithm.problem = problem
+    payload = json.dumps(asdict(ckpt), sort_keys=True).encode()
     return MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload
 
 
@@ -47,11 +44,11 @@ def loads(data: bytes) -> Checkpoint:
     digest, _, payload = data[len(MAGIC) :].partition(b"\n")
     if hashlib.sha256(payload).hexdigest().encode() != digest:
         raise ValueError("checksum mismatch (truncated or corrupt)")
-    return pickle.loads(payload)  # noqa: S301 - our own file, checksum verified
+    return Checkpoint(**json.loads(payload))
 
 
 def save(run: RunDir, ckpt: Checkpoint) -> None:
-    """Write the checkpoint; the old one becomes checkpoint.prev.pkl first."""
+    """Write the checkpoint; the old one becomes checkpoint.prev first."""
     data = dumps(ckpt)
     if run.checkpoint_path.exists():
         os.replace(run.checkpoint_path, run.previous_checkpoint_path)

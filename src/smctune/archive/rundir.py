@@ -6,8 +6,8 @@
     manifest.prev.json     the manifest before its last update
     generations/gen_NNNNNN.parquet   one file per generation (the population after survival)
     generations/SHA256SUMS           checksum of each committed generation file
-    checkpoint.pkl         algorithm state after the last checkpointed generation
-    checkpoint.prev.pkl    the previous checkpoint, kept until the next is on disk
+    checkpoint.json         algorithm state after the last checkpointed generation
+    checkpoint.prev.json    the previous checkpoint, kept until the next is on disk
     pareto.parquet         feasible non-dominated set, knee and compromise marked
     log.txt                a line per generation
 
@@ -69,11 +69,11 @@ class RunDir:
 
     @property
     def checkpoint_path(self) -> Path:
-        return self.path / "checkpoint.pkl"
+        return self.path / "checkpoint.json"
 
     @property
     def previous_checkpoint_path(self) -> Path:
-        return self.path / "checkpoint.prev.pkl"
+        return self.path / "checkpoint.prev.json"
 
     @property
     def pareto_path(self) -> Path:

@@ -2,10 +2,10 @@
 
 Generation 0 is the initial population; a run to G generations evaluates
 G + 1 populations and writes gen_000000 .. gen_G.  A generation is committed
-when its file is on disk; the checkpoint follows it.  A resume restarts from
-the newest intact checkpoint and rewrites any later generation files, which
-come out byte-identical because every draw comes from the checkpointed
-random state.
+when its file is on disk; the checkpoint follows it.  The generation file is
+the population the next generation is bred from, so a resume rebuilds the
+algorithm from the newest verified generation file plus the checkpointed
+random state, and any later generation files are rewritten byte-identically.
 """
 
 from __future__ import annotations
@@ -15,12 +15,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from smctune.archive import checkpoint as ckpt_mod
 from smctune.archive import integrity
-from smctune.archive.frames import attach_results, generation_frame
-from smctune.archive.rundir import RunDir, now
+from smctune.archive.frames import attach_results, generation_columns, population_from_frame
+from smctune.archive.rundir import RunDir
 from smctune.config import Config
 from smctune.evaluation import Setup
 from smctune.io import parquet_bytes, write_parquet
@@ -41,7 +42,7 @@ class Timings:
     generations: int = 0
 
     def as_dict(self) -> dict:
-        """Totals and per-generation means."""
+        """Per-generation means (s) and the generation count."""
         n = max(self.generations, 1)
         keys = ("simulate", "pymoo", "archive", "checkpoint")
         return {"generations": self.generations} | {
@@ -61,17 +62,35 @@ def make_problem(cfg: Config, setup: Setup, evaluator=None) -> TuningProblem:
     return TuningProblem(setup, cfg.bounds(), limits, evaluator)
 
 
-def generation_stats(frame, objectives, hv_ref) -> dict:
-    """Feasible count, hypervolume and best objective values of a generation frame."""
-    feas = frame[frame["feasible"]]
-    F = feas[objectives].to_numpy(dtype=float)
+def generation_stats(columns: dict, objectives, hv_ref) -> dict:
+    """Feasible count, hypervolume and best objective values of a generation."""
+    feasible = columns["feasible"]
+    F = np.column_stack([columns[name][feasible] for name in objectives])
     front = F[non_dominated(F)] if len(F) else F
     return {
-        "size": len(frame),
-        "feasible": len(feas),
-        "hv": hypervolume(front, hv_ref) if hv_ref is not None and len(front) else 0.0,
-        "best": {name: (float(feas[name].min()) if len(feas) else None) for name in objectives},
+        "size": len(feasible),
+        "feasible": int(feasible.sum()),
+        "hv": hypervolume(front, np.asarray(hv_ref)) if hv_ref is not None and len(front) else 0.0,
+        "best": {n: (float(F[:, j].min()) if len(F) else None) for j, n in enumerate(objectives)},
     }
+
+
+def start_algorithm(cfg: Config, setup: Setup, problem, run: RunDir, state):
+    """A fresh algorithm, or one restored from checkpoint ``state`` and its generation file."""
+    algorithm = make_algorithm(cfg, setup.plant)
+    termination = MaximumGenerationTermination(np.iinfo(np.int32).max)
+    algorithm.setup(problem, termination=termination, seed=cfg.algorithm.seed, verbose=False)
+    if state is None:
+        return algorithm
+    frame = pd.read_parquet(run.generation_path(state.generation))
+    algorithm.pop = population_from_frame(
+        frame, setup.gain_names, setup.candidate_columns, list(setup.objectives)
+    )
+    algorithm.is_initialized = True
+    algorithm.n_iter = state.n_iter
+    algorithm.start_time = time.time()
+    algorithm.random_state.bit_generator.state = state.rng_state
+    return algorithm
 
 
 def run_generations(
@@ -85,7 +104,7 @@ def run_generations(
 ) -> dict:
     """Advance the run in ``run`` to generation ``target``; returns the final stats.
 
-    Raises KeyboardInterrupt through, after everything complete is committed.
+    KeyboardInterrupt passes through, after everything complete is committed.
     """
     timings = timings or Timings()
     problem = make_problem(cfg, setup, evaluator)
@@ -94,45 +113,32 @@ def run_generations(
         run.log(f"repair: {note}")
         print(f"tune: {run.path}: {note}", file=sys.stderr)
     integrity.keep_sums(run, state.generation if state else -1)
-    if state is None:
-        algorithm = make_algorithm(cfg, setup.plant)
-        algorithm.setup(
-            problem,
-            termination=MaximumGenerationTermination(np.iinfo(np.int32).max),
-            seed=cfg.algorithm.seed,
-            verbose=False,
-        )
-        state = ckpt_mod.Checkpoint(generation=-1, algorithm=algorithm)
-    else:
-        state.algorithm.problem = problem
-    algorithm = state.algorithm
+    algorithm = start_algorithm(cfg, setup, problem, run, state)
+    hv_ref = state.hv_ref if state else None
     objectives = list(setup.objectives)
-    last_ckpt = time.monotonic()
+    columns = setup.candidate_columns
     stats = None
-    gen = state.generation + 1
+    gen = state.generation + 1 if state else 0
     while gen <= target:
         t0 = time.perf_counter()
         pop = algorithm.ask()
         t1 = time.perf_counter()
         algorithm.evaluator.eval(problem, pop)
-        attach_results(pop, problem.last_results, gen)
+        attach_results(pop, problem.last_results, columns, gen)
         t2 = time.perf_counter()
         algorithm.tell(infills=pop)
         t3 = time.perf_counter()
-        frame = generation_frame(algorithm.pop, gen, setup.gain_names, setup.candidate_columns)
-        data = parquet_bytes(frame)
+        table = generation_columns(algorithm.pop, gen, setup.gain_names, columns)
+        data = parquet_bytes(table)
         run.write_generation(gen, data)
         integrity.record(run, gen, data)
-        if state.hv_ref is None and frame["feasible"].any():
-            feas = frame.loc[frame["feasible"], objectives].to_numpy(dtype=float)
-            state.hv_ref = reference_point(feas)
-        stats = generation_stats(frame, objectives, state.hv_ref)
+        if hv_ref is None and table["feasible"].any():
+            feas = np.column_stack([table[name][table["feasible"]] for name in objectives])
+            hv_ref = reference_point(feas).tolist()
+        stats = generation_stats(table, objectives, hv_ref)
         t4 = time.perf_counter()
-        state.generation = gen
-        due = time.monotonic() - last_ckpt >= cfg.archive.checkpoint_seconds
-        if due or gen == target:
-            ckpt_mod.save(run, state)
-            last_ckpt = time.monotonic()
+        rng_state = algorithm.random_state.bit_generator.state
+        ckpt_mod.save(run, ckpt_mod.Checkpoint(gen, algorithm.n_iter, rng_state, hv_ref))
         t5 = time.perf_counter()
         timings.pymoo += (t1 - t0) + (t3 - t2)
         timings.simulate += t2 - t1
@@ -142,18 +148,8 @@ def run_generations(
         run.log(f"gen {gen} {describe(stats, objectives)}")
         progress.update(gen, stats)
         gen += 1
+    final = pd.read_parquet(run.generation_path(target)) if stats is None else pd.DataFrame(table)
     if stats is None:  # nothing to do: the run was already at target
-        frame = read_generation(run, target)
-        stats = generation_stats(frame, objectives, state.hv_ref)
-    write_parquet(pareto_frame(frame, objectives), run.pareto_path)
+        stats = generation_stats({c: final[c].to_numpy() for c in final}, objectives, hv_ref)
+    write_parquet(pareto_frame(final, objectives), run.pareto_path)
     return stats
-
-
-def read_generation(run: RunDir, gen: int):
-    """A committed generation file as a frame."""
-    import pandas as pd
-
-    return pd.read_parquet(run.generation_path(gen))
-
-
-__all__ = ["Timings", "run_generations", "make_problem", "now"]
