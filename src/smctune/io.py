@@ -1,6 +1,9 @@
 """Atomic file writes: temp file in the same folder, fsync, rename.
 
 A reader never sees a half-written file: it sees the old one or the new one.
+``durable=False`` skips the fsyncs for files that recovery never trusts
+blindly (the manifest has a fallback copy; checksums are re-verified), which
+keeps per-generation overhead low; atomicity is the same.
 """
 
 from __future__ import annotations
@@ -28,8 +31,8 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def write_bytes(path: str | Path, data: bytes) -> None:
-    """Atomically replace ``path`` with ``data``."""
+def write_bytes(path: str | Path, data: bytes, durable: bool = True) -> None:
+    """Atomically replace ``path`` with ``data`` (fsynced, with its folder, if ``durable``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -39,18 +42,20 @@ def write_bytes(path: str | Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except OSError as err:
         Path(tmp).unlink(missing_ok=True)
         raise StorageError(f"{path}: cannot write ({_reason(err)})") from None
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
-def write_text(path: str | Path, text: str) -> None:
+def write_text(path: str | Path, text: str, durable: bool = True) -> None:
     """Atomically replace ``path`` with UTF-8 ``text``."""
-    write_bytes(path, text.encode("utf-8"))
+    write_bytes(path, text.encode("utf-8"), durable)
 
 
 def parquet_bytes(frame: pd.DataFrame | dict) -> bytes:
@@ -65,7 +70,8 @@ def parquet_bytes(frame: pd.DataFrame | dict) -> bytes:
         table = pa.Table.from_pandas(frame, preserve_index=False)
     table = table.replace_schema_metadata(None)
     sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd", write_statistics=True)
+    # float data barely compresses; snappy is the cheapest codec that still checks itself
+    pq.write_table(table, sink, compression="snappy", write_statistics=False)
     return sink.getvalue().to_pybytes()
 
 

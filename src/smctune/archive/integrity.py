@@ -12,12 +12,12 @@ restarts from generation 0, which reproduces the same archive.
 from __future__ import annotations
 
 import hashlib
-import os
 
 import pyarrow.parquet as pq
 
 from smctune.archive import checkpoint as ckpt_mod
 from smctune.archive.rundir import RunDir
+from smctune.errors import StorageError
 from smctune.io import write_text
 
 SUMS = "SHA256SUMS"
@@ -34,11 +34,16 @@ def sha256(data: bytes) -> str:
 
 
 def record(run: RunDir, gen: int, data: bytes) -> None:
-    """Append generation ``gen``'s checksum (after its file is committed)."""
-    with open(sums_path(run), "a", encoding="ascii") as fh:
-        fh.write(f"{gen} {sha256(data)}\n")
-        fh.flush()
-        os.fsync(fh.fileno())
+    """Append generation ``gen``'s checksum (after its file is committed).
+
+    Not fsynced: after a power loss a missing entry only makes that
+    generation fail verification, so it is recomputed.
+    """
+    try:
+        with open(sums_path(run), "a", encoding="ascii") as fh:
+            fh.write(f"{gen} {sha256(data)}\n")
+    except OSError as err:
+        raise StorageError(f"{sums_path(run)}: cannot write ({err.strerror})") from None
 
 
 def read_sums(run: RunDir) -> dict[int, str]:
@@ -59,7 +64,7 @@ def keep_sums(run: RunDir, upto: int) -> None:
     """Rewrite the checksum list with the entries of generations <= ``upto`` only."""
     sums = read_sums(run)
     lines = [f"{g} {sums[g]}\n" for g in sorted(sums) if g <= upto]
-    write_text(sums_path(run), "".join(lines))
+    write_text(sums_path(run), "".join(lines), durable=False)
 
 
 def check_generation(run: RunDir, gen: int, sums: dict[int, str]) -> str | None:

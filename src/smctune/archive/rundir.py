@@ -137,7 +137,7 @@ class RunDir:
         text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
         if self.manifest_path.exists():
             os.replace(self.manifest_path, self.previous_manifest_path)
-        write_text(self.manifest_path, text)
+        write_text(self.manifest_path, text, durable=False)
 
     def create(self, config_text: str, resolved: dict, manifest: dict) -> None:
         """Make a new run directory, atomically: it appears whole or not at all."""

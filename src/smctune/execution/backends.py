@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 
 import numpy as np
 
@@ -28,8 +29,10 @@ class LocalEvaluator:
         self.threads = threads or os.cpu_count() or 1
         self._pool = None
         if setup.engine == "compiled":
-            import numba
+            # The kernel imports numba itself, after choosing its vector width.
+            import smctune.kernel  # noqa: F401
 
+            numba = sys.modules["numba"]
             numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
         elif self.threads > 1:
             from joblib import Parallel
