@@ -118,6 +118,26 @@ def test_sincos_and_exp_match_numpy():
     assert e[1] == 0.0 and e[2] == np.inf and e[3] == np.inf and e[4] == 0.0
 
 
+def test_small_angle_sincos_is_bit_identical_to_the_full_one():
+    from numba import njit
+
+    from smctune.kernel._trig import SMALL, sincos, sincos_small
+
+    @njit(error_model="numpy")
+    def both(x, s, c, s2, c2):
+        for p in range(x.size):
+            s[p], c[p] = sincos(x[p])
+            s2[p], c2[p] = sincos_small(x[p])
+
+    rng = np.random.default_rng(1)
+    edge = np.array([SMALL, -SMALL, np.nextafter(SMALL, 0), 0.0, -0.0, 5e-324, -1e-300, 1e-8])
+    x = np.concatenate([rng.uniform(-SMALL, SMALL, 400_000), edge])
+    s, c, s2, c2 = (np.empty_like(x) for _ in range(4))
+    both(x, s, c, s2, c2)
+    np.testing.assert_array_equal(s2.view(np.int64), s.view(np.int64))  # signed zeros too
+    np.testing.assert_array_equal(c2.view(np.int64), c.view(np.int64))
+
+
 # -- parity with the reference ---------------------------------------------------
 @pytest.mark.parametrize("kind", ["none", "constant", "smooth", "held"])
 @pytest.mark.parametrize("measurement", ["measured", "model"])
@@ -189,6 +209,46 @@ def test_singular_and_zero_B_like_the_reference():
     np.testing.assert_array_equal(out.status, rsim(plant, g, sc).status)
     assert (out.status == st.SINGULAR).all()
     assert np.isfinite(out.metrics["itau"]).all() and np.isfinite(out.metrics["tv_u"]).all()
+
+
+# -- compaction of the surviving lanes ------------------------------------------------
+def assert_identical(a, b):
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.t_fail, b.t_fail)
+    for name in a.metrics:
+        np.testing.assert_array_equal(a.metrics[name], b.metrics[name], err_msg=name)
+
+
+@pytest.mark.parametrize("name", ["dipc", "cartpole"])
+def test_compaction_mid_run_changes_nothing(name):
+    # 96 candidates, 3 units per scenario: most fail within the first epochs,
+    # so the survivors of each scenario are repacked into fewer units mid-run.
+    plant = make_plant(name)
+    gains = mixed_gains(plant, count=90, seed=11)
+    pert = {"m1": 0.2, "l3": 0.1} if name == "dipc" else {"m_cart": 0.2, "l": 0.1}
+    sc = scenarios(plant, "smooth", PAPER_X0[name], t_final=1.0, count=3, perturbation=pert)
+    stats = {}
+    packed = ksim(plant, gains, sc, stats=stats)
+    assert stats["units"] == 9 and stats["compactions"] >= 1
+    assert_identical(packed, ksim(plant, gains, sc, compact=False))
+    worst, ok = assert_parity(plant, gains, sc)
+    assert ok.any() and (~ok).any() and worst < RTOL
+
+
+def test_compaction_keeps_a_candidate_equal_to_its_slice():
+    plant = make_plant("dipc")
+    gains = mixed_gains(plant, count=90, seed=11)
+    sc = scenarios(plant, "held", PAPER_X0["dipc"], t_final=1.0, count=2)
+    stats = {}
+    batch = ksim(plant, gains, sc, stats=stats)
+    assert stats["compactions"] >= 1
+    survivors = np.flatnonzero((batch.status == st.OK).all(axis=1))
+    for i in (0, survivors[-1], len(gains) - 1):  # lanes that move to other units and lanes
+        one = ksim(plant, gains[i], sc)
+        np.testing.assert_array_equal(one.status[0], batch.status[i])
+        np.testing.assert_array_equal(one.t_fail[0], batch.t_fail[i])
+        for name in batch.metrics:
+            np.testing.assert_array_equal(one.metrics[name][0], batch.metrics[name][i])
 
 
 # -- determinism -------------------------------------------------------------------

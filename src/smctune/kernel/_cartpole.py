@@ -10,11 +10,11 @@ State rows: x = [theta, theta', z, z'], then u, vhat.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from smctune.kernel._control import b_ratio_ok, law, rk4_store
 from smctune.kernel._layout import LANES, rows
-from smctune.kernel._loop import run_unit
+from smctune.kernel._loop import run_units
 from smctune.kernel._trig import sincos
 
 N = 2
@@ -130,16 +130,11 @@ def rhs(w, first, wk, h, final, d, cst_s, measured, tol):
 @njit(parallel=True, error_model="numpy", cache=True)
 def run(
     unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, dt, n_steps, measured, tol, lim_angle,
-    lim_rail, diverge_limit, band, last_out0, z_out, met_out, code_out, tfail_out,
+    lim_rail, diverge_limit, band, last_out0, compact, z_out, met_out, code_out, tfail_out,
 ):  # fmt: skip
-    """Integrate every work unit (one prange chunk of units per thread).
-
-    See :func:`smctune.kernel._loop.run_unit` for the arguments; unit w covers
-    lanes [unit_lo[w], unit_lo[w] + unit_m[w]) of scenario unit_s[w].
-    """
-    for w in prange(unit_s.shape[0]):
-        run_unit(
-            rhs, N, 0, unit_s[w], unit_lo[w], unit_m[w], x0, cst, D, lanes, cr0, dt, n_steps,
-            measured, tol, lim_angle, lim_rail, diverge_limit, band, last_out0, z_out, met_out,
-            code_out, tfail_out,
-        )  # fmt: skip
+    """Integrate every work unit; see :func:`smctune.kernel._loop.run_units`."""
+    return run_units(
+        rhs, N, 0, unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, dt, n_steps, measured, tol,
+        lim_angle, lim_rail, diverge_limit, band, last_out0, compact, z_out, met_out, code_out,
+        tfail_out,
+    )  # fmt: skip

@@ -50,6 +50,9 @@ def simulate(
     options: ControllerOptions | None = None,
     limits: Limits | None = None,
     record: bool = False,
+    *,
+    compact: bool = True,
+    stats: dict | None = None,
 ) -> SimResult:
     """Simulate every candidate under every scenario, as :func:`smctune.simulate.simulate`.
 
@@ -65,6 +68,14 @@ def simulate(
     limits : Limits, optional
     record : bool
         Trajectories are for a few candidates: delegated to the reference.
+    compact : bool
+        Repack surviving lanes into fewer work units as candidates fail
+        (:mod:`smctune.kernel._loop`); False integrates every unit to the end
+        of the horizon or to its last failure.  The results are the same bit
+        for bit.
+    stats : dict, optional
+        Filled with ``units`` (work units at the start) and ``compactions``
+        (times the survivors were repacked).
 
     Returns
     -------
@@ -124,11 +135,14 @@ def simulate(
     code = np.empty((S, P), dtype=np.int8)
     t_fail = np.empty((S, P))
     unit_s, unit_lo, unit_m = plan_units(P, S)
-    kernel.run(
+    compactions = kernel.run(
         unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, float(dt), int(N),
         options.measurement == "measured", float(options.singular_tol), lim_angle, lim_rail,
-        float(limits.diverge_limit), float(limits.settle_band), last_out0, z_out, met, code, t_fail,
+        float(limits.diverge_limit), float(limits.settle_band), last_out0, bool(compact),
+        z_out, met, code, t_fail,
     )  # fmt: skip
+    if stats is not None:
+        stats.update(units=int(unit_s.size), compactions=int(compactions))
 
     code = code.T.copy()
     last_out = met[:, n + 3].T

@@ -27,7 +27,8 @@ def rows(n):
         a stage, overwritten by the next stage's input or, after the last
         stage, the new state) and the sum k1 + 2 k2 + 2 k3 + k4; 2n + 2 rows each.
     dec, rok : int
-        c.r(0) exp(-beta t) at the stage time; 1.0 while every |B| ratio test passed.
+        c.r(0) exp(-beta t) at the stage time, then the same at t + dt saved for
+        the next step (2 rows); 1.0 while every |B| ratio test passed.
     lim_angle, lim_rail : int
         n rows each: the angle (rail) limit for coordinates in rad (m), inf for the others.
     alive, code, t_fail : int
@@ -45,7 +46,7 @@ def rows(n):
     nz = 2 * n + 2
     za, zs, ka = 0, nz, 2 * nz
     dec = 3 * nz
-    rok = dec + 1
+    rok = dec + 2
     lim_angle = rok + 1
     lim_rail = lim_angle + n
     alive = lim_rail + n

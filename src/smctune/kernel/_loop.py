@@ -1,22 +1,33 @@
-"""The time loop shared by the plant kernels: RK4 over a block of SIMD lanes.
+"""The time loop shared by the plant kernels: RK4 over blocks of SIMD lanes, with compaction.
 
-A lane is one (candidate, scenario) element.  A work unit is a contiguous
-block of lanes of one scenario; it is integrated over the whole horizon with
-its state in small local arrays (structure of arrays: row = quantity,
-column = lane), so every inner loop is ``for p in range(m)`` over contiguous
-memory and vectorises.  A lane that fails is frozen (its state and metrics
-stop changing, selected rather than multiplied by a mask, so nothing becomes
-NaN) and a unit stops once all its lanes have failed.  Lanes never interact,
-so results do not depend on blocking or thread count.
+A lane is one (candidate, scenario) element.  A work unit is a block of
+LANES lanes of one scenario whose state lives in one row of a 2-D work array
+(structure of arrays: row = quantity, column = lane), so every inner loop is
+``for p in range(LANES)`` over contiguous memory and vectorises.  A lane that
+fails is frozen (its state and metrics stop changing, selected rather than
+multiplied by a mask, so nothing becomes NaN).
+
+The horizon is integrated in epochs: every unit runs the same steps
+[k0, k1), in parallel.  Between epochs, if the surviving lanes of a scenario
+fit in fewer units, they are compacted: failed lanes are written out and the
+survivors are packed, in their order, into as few units as possible (the
+rest of a unit is padding, never alive and never stored), so that failed
+lanes stop costing compute.  Lanes never interact and a lane computes the
+same operations whatever lane or unit it sits in, so results do not depend on
+blocking, compaction or thread count.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from smctune.kernel._exp import exp
 from smctune.kernel._layout import LANES, rows
+
+# First epoch length (steps); later epochs last a quarter of the time elapsed,
+# so a run of N steps has about 4 + 4.5 log10(N / 256) compaction points.
+EPOCH_MIN = 64
 
 
 def lane_rows(gains: np.ndarray, n: int) -> np.ndarray:
@@ -120,49 +131,22 @@ def _finish_step(w, n, t, t1, hdt, diverge_limit, band):
 
 
 @njit(inline="always")
-def run_unit(
-    rhs, n, n_scratch, s, lo, m, x0, cst, D, lanes, cr0, dt, n_steps, measured, tol, lim_angle,
-    lim_rail, diverge_limit, band, last_out0, z_out, met_out, code_out, tfail_out,
-):  # fmt: skip
-    """Integrate lanes [lo, lo + m) of scenario s (m <= LANES) and store their results.
+def init_unit(n, w, idx, s, lo, m, x0, lanes, cr0, lim_angle, lim_rail, last_out0):
+    """Fill unit work row w with candidates [lo, lo + m) of scenario s (m <= LANES).
 
-    Parameters
-    ----------
-    rhs : jitted stage function of the plant (``_dipc.rhs`` or ``_cartpole.rhs``).
-    n : int
-        Subsystems (a compile-time constant of the plant); 2n + 2 state rows.
-    n_scratch : int
-        Rows the plant's rhs uses after the shared layout.
-    x0 : ndarray (2n,)
-    cst : ndarray (S, nc)
-        Plant constants per scenario.
-    D : ndarray (S, 2N + 1, n)
-        Disturbance on the half-step grid.
-    lanes : ndarray (4n + 6, P)
-        :func:`lane_rows`.
-    cr0 : ndarray (S, P)
-        c.r(0).
-    lim_angle, lim_rail : ndarray (n,)
-        Per coordinate: angle_limit (rail_limit) where it is in rad (m), else inf.
-    z_out : ndarray (S, 2n + 2, P)
-        Final (or frozen) states.
-    met_out : ndarray (S, n + 4, P)
-        ITAE (n), ITAU, max |u|, total variation of u, last time outside the band.
-    code_out, tfail_out : ndarray (S, P)
-        Status codes and failure times (s).
+    Lanes past m are padding: copies of the first lane, never alive, never
+    stored (idx -1).  idx (LANES,) receives each lane's candidate.
     """
     L = LANES
-    za, zs, ka, dec, rok, lim_a, lim_r, alive, code, t_fail, _, met, g, total = rows(n)
-    nz = 2 * n + 2
+    za, _, _, _, _, lim_a, lim_r, alive, _, t_fail, _, met, g, _ = rows(n)
     nl = lanes.shape[0]
-    za, zs, dec, rok, g = za * L, zs * L, dec * L, rok * L, g * L
-    gnb, gcr0 = g + (nl - 1) * L, g + nl * L
-    w = np.zeros((total + n_scratch) * L)
-    # Lanes past m are padding: copies of the first lane, never alive, never stored.
+    g = g * L
+    gcr0 = g + nl * L
     for r in range(nl):
         for p in range(L):
             w[g + r * L + p] = lanes[r, lo + (p if p < m else 0)]
     for p in range(L):
+        idx[p] = lo + p if p < m else -1
         w[gcr0 + p] = cr0[s, lo + (p if p < m else 0)]
         w[alive * L + p] = 1.0 if p < m else 0.0
         w[t_fail * L + p] = np.nan
@@ -173,32 +157,210 @@ def run_unit(
             w[(lim_r + i) * L + p] = lim_rail[i]
     for j in range(2 * n):
         for p in range(L):
-            w[za + j * L + p] = x0[j]
-    cst_s = cst[s]
+            w[za * L + j * L + p] = x0[j]
+
+
+@njit(inline="always")
+def step_unit(rhs, n, w, s, k0, k1, cst_s, D, dt, measured, tol, diverge_limit, band):
+    """Integrate a unit over steps [k0, k1); stops early once no lane is alive.
+
+    Parameters
+    ----------
+    rhs : jitted stage function of the plant (``_dipc.rhs`` or ``_cartpole.rhs``).
+    n : int
+        Subsystems (a compile-time constant of the plant); 2n + 2 state rows.
+    w : ndarray ((rows + scratch) * LANES,)
+        The unit's work row.
+    s : int
+        Its scenario.
+    cst_s : ndarray (nc,)
+        Plant constants of scenario s.
+    D : ndarray (S, 2N + 1, n)
+        Disturbance on the half-step grid.
+
+    Returns
+    -------
+    int : lanes alive after the last step run.
+    """
+    L = LANES
+    za, zs, _, dec, rok, _, _, alive, _, _, _, _, g, _ = rows(n)
+    za, zs, rok, g = za * L, zs * L, rok * L, g * L
+    dec, dsave = dec * L, (dec + 1) * L
+    nl = 4 * n + 6
+    gnb, gcr0 = g + (nl - 1) * L, g + nl * L
     hdt = 0.5 * dt
     dt6 = dt / 6.0
-    for k in range(n_steps):
+    n_alive = 0
+    for p in range(L):
+        n_alive += 1 if w[alive * L + p] > 0.0 else 0
+    for k in range(k0, k1):
+        if n_alive == 0:
+            break
         t = k * dt
         t1 = (k + 1) * dt
         # RK4 with the reference's stage times and operation order.
         for p in range(L):
             w[rok + p] = 1.0
-        _copy_rows(w, zs, za, nz)
-        _decay(w, dec, gnb, gcr0, t)
+        _copy_rows(w, zs, za, 2 * n + 2)
+        # The decay at t is the previous step's at its t + dt when the two
+        # times are the same number (exp is the costliest part of it).
+        if (k > 0) and (t == (k - 1) * dt + dt):
+            _copy_rows(w, dec, dsave, 1)
+        else:
+            _decay(w, dec, gnb, gcr0, t)
         rhs(w, True, 1.0, hdt, False, D[s, 2 * k], cst_s, measured, tol)
         _decay(w, dec, gnb, gcr0, t + hdt)
         rhs(w, False, 2.0, hdt, False, D[s, 2 * k + 1], cst_s, measured, tol)
         rhs(w, False, 2.0, dt, False, D[s, 2 * k + 1], cst_s, measured, tol)
         _decay(w, dec, gnb, gcr0, t + dt)
+        _copy_rows(w, dsave, dec, 1)
         rhs(w, False, 1.0, dt6, True, D[s, 2 * k + 2], cst_s, measured, tol)
-        if _finish_step(w, n, t, t1, hdt, diverge_limit, band) == 0:
-            break
-    for j in range(nz):
-        for p in range(m):
-            z_out[s, j, lo + p] = w[za + j * L + p]
+        n_alive = _finish_step(w, n, t, t1, hdt, diverge_limit, band)
+    return n_alive
+
+
+@njit(inline="always")
+def store_lane(n, w, p, s, e, z_out, met_out, code_out, tfail_out):
+    """Write lane p of unit row w, element (scenario s, candidate e), to the outputs.
+
+    z_out (S, 2n + 2, P): final (or frozen) states; met_out (S, n + 4, P):
+    ITAE (n), ITAU, max |u|, total variation of u, last time outside the band;
+    code_out, tfail_out (S, P): status codes and failure times (s).
+    """
+    L = LANES
+    za, _, _, _, _, _, _, _, code, t_fail, _, met, _, _ = rows(n)
+    for j in range(2 * n + 2):
+        z_out[s, j, e] = w[(za + j) * L + p]
     for r in range(n + 4):
-        for p in range(m):
-            met_out[s, r, lo + p] = w[(met + r) * L + p]
-    for p in range(m):
-        code_out[s, lo + p] = np.int8(w[code * L + p])
-        tfail_out[s, lo + p] = w[t_fail * L + p]
+        met_out[s, r, e] = w[(met + r) * L + p]
+    code_out[s, e] = np.int8(w[code * L + p])
+    tfail_out[s, e] = w[t_fail * L + p]
+
+
+@njit(inline="always")
+def next_stop(k0, n_steps, compact):
+    """End of the epoch that starts at step k0."""
+    if not compact:
+        return n_steps
+    return min(n_steps, k0 + max(EPOCH_MIN, k0 // 4))
+
+
+@njit(inline="always")
+def compact_units(n, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out):
+    """Pack the surviving lanes of each scenario into as few units as possible.
+
+    Units are grouped by scenario, in order.  Nothing happens unless some
+    scenario's survivors fit in fewer units than it has.  Otherwise failed
+    lanes are written out, survivors are copied, in their order, into units
+    built in Wn (idxn, usn), the last unit of a scenario padded with copies of
+    its first lane (never alive, idx -1), and the result copied back to
+    W, idx, us.
+
+    Returns
+    -------
+    int : the number of units now.
+    """
+    L = LANES
+    alive = rows(n)[7]
+    need = 0
+    u = 0
+    while u < U:
+        s, total = us[u], 0
+        while u < U and us[u] == s:
+            total += n_alive[u]
+            u += 1
+        need += (total + L - 1) // L
+    if need >= U:
+        return U
+    n_rows = W.shape[1] // L
+    nu, fill = 0, 0
+    for u in range(U):
+        s = us[u]
+        if fill > 0 and usn[nu] != s:
+            _pad(Wn, idxn, nu, fill, alive, n_rows)
+            nu, fill = nu + 1, 0
+        for p in range(L):
+            e = idx[u, p]
+            if e < 0:
+                continue
+            if W[u, alive * L + p] > 0.0:
+                for r in range(n_rows):
+                    Wn[nu, r * L + fill] = W[u, r * L + p]
+                idxn[nu, fill] = e
+                usn[nu] = s
+                fill += 1
+                if fill == L:
+                    nu, fill = nu + 1, 0
+            else:
+                store_lane(n, W[u], p, s, e, z_out, met_out, code_out, tfail_out)
+    if fill > 0:
+        _pad(Wn, idxn, nu, fill, alive, n_rows)
+        nu += 1
+    for v in range(nu):
+        us[v] = usn[v]
+        for p in range(L):
+            idx[v, p] = idxn[v, p]
+        for i in range(W.shape[1]):
+            W[v, i] = Wn[v, i]
+    return nu
+
+
+@njit(inline="always")
+def _pad(Wn, idxn, nu, fill, alive, n_rows):
+    L = LANES
+    for q in range(fill, L):
+        for r in range(n_rows):
+            Wn[nu, r * L + q] = Wn[nu, r * L]
+        Wn[nu, alive * L + q] = 0.0
+        idxn[nu, q] = -1
+
+
+@njit(inline="always")
+def run_units(
+    rhs, n, n_scratch, unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, dt, n_steps, measured,
+    tol, lim_angle, lim_rail, diverge_limit, band, last_out0, compact, z_out, met_out, code_out,
+    tfail_out,
+):  # fmt: skip
+    """Integrate every work unit over the horizon, in epochs with compaction between them.
+
+    Unit u starts with candidates [unit_lo[u], unit_lo[u] + unit_m[u]) of
+    scenario unit_s[u] (units grouped by scenario); see :func:`step_unit`,
+    :func:`store_lane` and :func:`compact_units`.  ``compact`` False runs one
+    epoch (the whole horizon), with the same results bit for bit.  Returns the
+    number of compactions.
+    """
+    L = LANES
+    total = rows(n)[13]
+    U = unit_s.shape[0]
+    W = np.zeros((U, (total + n_scratch) * L))
+    Wn = np.empty((U if compact else 1, W.shape[1]))
+    idx = np.empty((U, L), dtype=np.int64)
+    idxn = np.empty((U, L), dtype=np.int64)
+    us = unit_s.copy()
+    usn = unit_s.copy()
+    n_alive = np.zeros(U, dtype=np.int64)
+    for u in prange(U):
+        init_unit(
+            n, W[u], idx[u], unit_s[u], unit_lo[u], unit_m[u], x0, lanes, cr0, lim_angle,
+            lim_rail, last_out0,
+        )  # fmt: skip
+    k0 = 0
+    compactions = 0
+    while k0 < n_steps:
+        k1 = next_stop(k0, n_steps, compact)
+        for u in prange(U):
+            n_alive[u] = step_unit(
+                rhs, n, W[u], us[u], k0, k1, cst[us[u]], D, dt, measured, tol, diverge_limit, band
+            )
+        k0 = k1
+        if k0 < n_steps:
+            U_new = compact_units(
+                n, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
+            )
+            compactions += 1 if U_new < U else 0
+            U = U_new
+    for u in prange(U):
+        for p in range(L):
+            if idx[u, p] >= 0:
+                store_lane(n, W[u], p, us[u], idx[u, p], z_out, met_out, code_out, tfail_out)
+    return compactions

@@ -16,6 +16,8 @@ import math
 
 from numba import njit
 
+from smctune.kernel._layout import LANES
+
 _TWO_OVER_PI = 6.36619772367581382433e-01
 _PIO2_1 = 1.57079632673412561417e00  # first 33 bits of pi/2
 _PIO2_2 = 6.07710050630396597660e-11  # next 33 bits
@@ -86,3 +88,28 @@ def sincos(x):
     sin_x = -a if q >= 2.0 else a
     cos_x = -b if (q == 1.0) | (q == 2.0) else b
     return sin_x, cos_x
+
+
+# |x| below this: the reduction of :func:`sincos` is exact and the identity
+# (fn = 0, so x * 2/pi + 0.5 < 1 with room for rounding; y0 = x, y1 = +0).
+SMALL = 0.78
+
+
+@njit(inline="always")
+def sincos_small(x):
+    """:func:`sincos` of |x| <= SMALL, bit for bit, without the range reduction.
+
+    For such x the reduction of :func:`sincos` gives quadrant 0 and the
+    reduced argument x + 0 exactly, so the same kernels on (x, 0.0) return
+    the same bits.
+    """
+    return _kernel_sin(x, 0.0), _kernel_cos(x, 0.0)
+
+
+@njit(inline="always")
+def small_angles(w, r0, r1):
+    """True when rows w[r0:r0 + LANES] and w[r1:r1 + LANES] are all within +-SMALL (no NaN)."""
+    count = 0
+    for p in range(LANES):
+        count += 1 if (abs(w[r0 + p]) <= SMALL) & (abs(w[r1 + p]) <= SMALL) else 0
+    return count == LANES
