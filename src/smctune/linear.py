@@ -9,8 +9,6 @@ linearisation give stabilising sliding surfaces: useful seeds for the search.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 from smctune.dual import Dual
 from smctune.plants import Plant
@@ -50,6 +48,8 @@ def surface_from_feedback(A: np.ndarray, b: np.ndarray, K: np.ndarray, lam: floa
 
 def pole_placement_gains(plant: Plant, poles, params=None) -> tuple[np.ndarray, float]:
     """(c, lam) from placing the closed-loop poles; lam = -poles[0], which must be real."""
+    import scipy.signal  # slow to import; only designs need it
+
     A, b = linearise(plant, params=params)
     poles = np.asarray(poles, dtype=complex)
     if poles[0].imag != 0 or poles[0].real >= 0:
@@ -61,6 +61,8 @@ def pole_placement_gains(plant: Plant, poles, params=None) -> tuple[np.ndarray, 
 
 def lqr_gains(plant: Plant, Q=None, R: float = 1.0, params=None) -> tuple[np.ndarray, float]:
     """(c, lam) from an LQR design; lam is minus the closed loop's slowest real pole."""
+    import scipy.linalg  # slow to import; only designs need it
+
     A, b = linearise(plant, params=params)
     Q = np.eye(A.shape[0]) if Q is None else np.asarray(Q, float)
     P = scipy.linalg.solve_continuous_are(A, b[:, None], Q, np.array([[R]]))
