@@ -130,11 +130,12 @@ def rhs(w, first, wk, h, final, d, cst_s, measured, tol):
 @njit(parallel=True, error_model="numpy", cache=True)
 def run(
     unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, dt, n_steps, measured, tol, lim_angle,
-    lim_rail, diverge_limit, band, last_out0, compact, z_out, met_out, code_out, tfail_out,
+    lim_rail, diverge_limit, band, last_out0, compact, threads, z_out, met_out, code_out,
+    tfail_out,
 ):  # fmt: skip
     """Integrate every work unit; see :func:`smctune.kernel._loop.run_units`."""
     return run_units(
         rhs, N, 0, unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, dt, n_steps, measured, tol,
-        lim_angle, lim_rail, diverge_limit, band, last_out0, compact, z_out, met_out, code_out,
-        tfail_out,
+        lim_angle, lim_rail, diverge_limit, band, last_out0, compact, threads, z_out, met_out,
+        code_out, tfail_out,
     )  # fmt: skip

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 
+import numba
 import numpy as np
 
 from smctune import status as st
@@ -139,7 +140,7 @@ def simulate(
         unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, float(dt), int(N),
         options.measurement == "measured", float(options.singular_tol), lim_angle, lim_rail,
         float(limits.diverge_limit), float(limits.settle_band), last_out0, bool(compact),
-        z_out, met, code, t_fail,
+        numba.get_num_threads(), z_out, met, code, t_fail,
     )  # fmt: skip
     if stats is not None:
         stats.update(units=int(unit_s.size), compactions=int(compactions))

@@ -7,14 +7,15 @@ LANES lanes of one scenario whose state lives in one row of a 2-D work array
 fails is frozen (its state and metrics stop changing, selected rather than
 multiplied by a mask, so nothing becomes NaN).
 
-The horizon is integrated in epochs: every unit runs the same steps
-[k0, k1), in parallel.  Between epochs, if the surviving lanes of a scenario
-fit in fewer units, they are compacted: failed lanes are written out and the
-survivors are packed, in their order, into as few units as possible (the
-rest of a unit is padding, never alive and never stored), so that failed
-lanes stop costing compute.  Lanes never interact and a lane computes the
-same operations whatever lane or unit it sits in, so results do not depend on
-blocking, compaction or thread count.
+Each thread takes a group of consecutive units and integrates the horizon
+in epochs: every unit of the group runs the same steps [k0, k1).  Between
+epochs, if the surviving lanes of a scenario fit in fewer units, they are
+compacted: failed lanes are written out and the survivors are packed, in
+their order, into as few units as possible (the rest of a unit is padding,
+never alive and never stored), so that failed lanes stop costing compute.
+Lanes never interact and a lane computes the same operations whatever lane
+or unit it sits in, so results do not depend on blocking, compaction or
+thread count.
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ from numba import njit, prange
 from smctune.kernel._exp import exp
 from smctune.kernel._layout import LANES, rows
 
-# First epoch length (steps); later epochs last a quarter of the time elapsed,
-# so a run of N steps has about 4 + 4.5 log10(N / 256) compaction points.
-EPOCH_MIN = 64
+# Steps per epoch: a failed lane costs at most this many more steps.  Epochs
+# are per thread (no synchronisation), so short ones cost only the check.
+EPOCH = 32
 
 
 def lane_rows(gains: np.ndarray, n: int) -> np.ndarray:
@@ -242,39 +243,41 @@ def next_stop(k0, n_steps, compact):
     """End of the epoch that starts at step k0."""
     if not compact:
         return n_steps
-    return min(n_steps, k0 + max(EPOCH_MIN, k0 // 4))
+    return min(n_steps, k0 + EPOCH)
 
 
 @njit(inline="always")
-def compact_units(n, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out):
-    """Pack the surviving lanes of each scenario into as few units as possible.
+def compact_units(
+    n, W, Wn, idx, idxn, us, usn, n_alive, u0, U, z_out, met_out, code_out, tfail_out
+):  # fmt: skip
+    """Pack the surviving lanes of units [u0, u0 + U), per scenario, into as few units as possible.
 
     Units are grouped by scenario, in order.  Nothing happens unless some
     scenario's survivors fit in fewer units than it has.  Otherwise failed
     lanes are written out, survivors are copied, in their order, into units
-    built in Wn (idxn, usn), the last unit of a scenario padded with copies of
-    its first lane (never alive, idx -1), and the result copied back to
-    W, idx, us.
+    built in Wn (idxn, usn) from row u0 on, the last unit of a scenario padded
+    with copies of its first lane (never alive, idx -1), and the result copied
+    back to W, idx, us.
 
     Returns
     -------
-    int : the number of units now.
+    int : the number of units now (from u0).
     """
     L = LANES
     alive = rows(n)[7]
     need = 0
-    u = 0
-    while u < U:
+    u = u0
+    while u < u0 + U:
         s, total = us[u], 0
-        while u < U and us[u] == s:
+        while u < u0 + U and us[u] == s:
             total += n_alive[u]
             u += 1
         need += (total + L - 1) // L
     if need >= U:
         return U
     n_rows = W.shape[1] // L
-    nu, fill = 0, 0
-    for u in range(U):
+    nu, fill = u0, 0
+    for u in range(u0, u0 + U):
         s = us[u]
         if fill > 0 and usn[nu] != s:
             _pad(Wn, idxn, nu, fill, alive, n_rows)
@@ -296,13 +299,13 @@ def compact_units(n, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code
     if fill > 0:
         _pad(Wn, idxn, nu, fill, alive, n_rows)
         nu += 1
-    for v in range(nu):
+    for v in range(u0, nu):
         us[v] = usn[v]
         for p in range(L):
             idx[v, p] = idxn[v, p]
         for i in range(W.shape[1]):
             W[v, i] = Wn[v, i]
-    return nu
+    return nu - u0
 
 
 @njit(inline="always")
@@ -318,49 +321,59 @@ def _pad(Wn, idxn, nu, fill, alive, n_rows):
 @njit(inline="always")
 def run_units(
     rhs, n, n_scratch, unit_s, unit_lo, unit_m, x0, cst, D, lanes, cr0, dt, n_steps, measured,
-    tol, lim_angle, lim_rail, diverge_limit, band, last_out0, compact, z_out, met_out, code_out,
-    tfail_out,
+    tol, lim_angle, lim_rail, diverge_limit, band, last_out0, compact, threads, z_out, met_out,
+    code_out, tfail_out,
 ):  # fmt: skip
     """Integrate every work unit over the horizon, in epochs with compaction between them.
 
     Unit u starts with candidates [unit_lo[u], unit_lo[u] + unit_m[u]) of
     scenario unit_s[u] (units grouped by scenario); see :func:`step_unit`,
     :func:`store_lane` and :func:`compact_units`.  ``compact`` False runs one
-    epoch (the whole horizon), with the same results bit for bit.  Returns the
-    number of compactions.
+    epoch (the whole horizon), with the same results bit for bit.  ``threads``
+    groups of units run in parallel (numba's thread count: asked for in
+    Python, which keeps this function cacheable).  Returns the number of
+    compactions.
     """
     L = LANES
     total = rows(n)[13]
-    U = unit_s.shape[0]
-    W = np.zeros((U, (total + n_scratch) * L))
-    Wn = np.empty((U if compact else 1, W.shape[1]))
-    idx = np.empty((U, L), dtype=np.int64)
-    idxn = np.empty((U, L), dtype=np.int64)
+    U_all = unit_s.shape[0]
+    W = np.zeros((U_all, (total + n_scratch) * L))
+    Wn = np.empty((U_all if compact else 1, W.shape[1]))
+    idx = np.empty((U_all, L), dtype=np.int64)
+    idxn = np.empty((U_all, L), dtype=np.int64)
     us = unit_s.copy()
     usn = unit_s.copy()
-    n_alive = np.zeros(U, dtype=np.int64)
-    for u in prange(U):
-        init_unit(
-            n, W[u], idx[u], unit_s[u], unit_lo[u], unit_m[u], x0, lanes, cr0, lim_angle,
-            lim_rail, last_out0,
-        )  # fmt: skip
-    k0 = 0
-    compactions = 0
-    while k0 < n_steps:
-        k1 = next_stop(k0, n_steps, compact)
-        for u in prange(U):
-            n_alive[u] = step_unit(
-                rhs, n, W[u], us[u], k0, k1, cst[us[u]], D, dt, measured, tol, diverge_limit, band
-            )
-        k0 = k1
-        if k0 < n_steps:
-            U_new = compact_units(
-                n, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
-            )
-            compactions += 1 if U_new < U else 0
-            U = U_new
-    for u in prange(U):
-        for p in range(L):
-            if idx[u, p] >= 0:
-                store_lane(n, W[u], p, us[u], idx[u, p], z_out, met_out, code_out, tfail_out)
-    return compactions
+    n_alive = np.zeros(U_all, dtype=np.int64)
+    # One group of consecutive units per thread, each with its own epochs and
+    # compactions: no barrier between threads until the end.
+    n_groups = max(1, min(threads, U_all))
+    compactions = np.zeros(n_groups, dtype=np.int64)
+    for grp in prange(n_groups):
+        u0 = U_all * grp // n_groups
+        U = U_all * (grp + 1) // n_groups - u0
+        for u in range(u0, u0 + U):
+            init_unit(
+                n, W[u], idx[u], unit_s[u], unit_lo[u], unit_m[u], x0, lanes, cr0, lim_angle,
+                lim_rail, last_out0,
+            )  # fmt: skip
+        k0 = 0
+        while k0 < n_steps:
+            k1 = next_stop(k0, n_steps, compact)
+            for u in range(u0, u0 + U):
+                n_alive[u] = step_unit(
+                    rhs, n, W[u], us[u], k0, k1, cst[us[u]], D, dt, measured, tol,
+                    diverge_limit, band,
+                )  # fmt: skip
+            k0 = k1
+            if k0 < n_steps:
+                U_new = compact_units(
+                    n, W, Wn, idx, idxn, us, usn, n_alive, u0, U, z_out, met_out, code_out,
+                    tfail_out,
+                )  # fmt: skip
+                compactions[grp] += 1 if U_new < U else 0
+                U = U_new
+        for u in range(u0, u0 + U):
+            for p in range(L):
+                if idx[u, p] >= 0:
+                    store_lane(n, W[u], p, us[u], idx[u, p], z_out, met_out, code_out, tfail_out)
+    return compactions.sum()
