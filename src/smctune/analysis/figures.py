@@ -428,26 +428,25 @@ def _mappable(cmap, norm):
 # -- responses (paper Figs. 3-8) -------------------------------------------------------------
 
 
-def sliding_surface(responses: Sequence[Response]) -> Figure:
-    """Sliding variable s(t) (paper Fig. 3)."""
+def _one_signal(responses: Sequence[Response], signal, ylabel: str, title: str) -> Figure:
+    """One axes of one signal of several responses, against time."""
     fig = new_figure(9, 4.5)
     ax = fig.add_subplot()
-    _plot(ax, responses, lambda r: r.s, "s (c·r, mixed units)")
+    _plot(ax, responses, signal, ylabel)
     ax.set_xlabel("t (s)")
     _legend(ax)
-    ax.set_title(_title("Sliding surface s(t)", responses), fontsize=10)
+    ax.set_title(_title(title, responses), fontsize=10)
     return fig
+
+
+def sliding_surface(responses: Sequence[Response]) -> Figure:
+    """Sliding variable s(t) (paper Fig. 3)."""
+    return _one_signal(responses, lambda r: r.s, "s (c·r, mixed units)", "Sliding surface s(t)")
 
 
 def adaptive_parameter(responses: Sequence[Response]) -> Figure:
     """Adaptive gain v̂(t), v̂' = |s| / k (paper Fig. 4)."""
-    fig = new_figure(9, 4.5)
-    ax = fig.add_subplot()
-    _plot(ax, responses, lambda r: r.vhat, "v̂ (units of s')")
-    ax.set_xlabel("t (s)")
-    _legend(ax)
-    ax.set_title(_title("Adaptive parameter v̂(t)", responses), fontsize=10)
-    return fig
+    return _one_signal(responses, lambda r: r.vhat, "v̂ (units of s')", "Adaptive parameter v̂(t)")
 
 
 def state(responses: Sequence[Response], coordinate: str) -> Figure:
@@ -467,13 +466,7 @@ def state(responses: Sequence[Response], coordinate: str) -> Figure:
 
 def control(responses: Sequence[Response]) -> Figure:
     """Control force u(t) on the cart (paper Fig. 8)."""
-    fig = new_figure(9, 4.5)
-    ax = fig.add_subplot()
-    _plot(ax, responses, lambda r: r.u, "u (N)")
-    ax.set_xlabel("t (s)")
-    _legend(ax)
-    ax.set_title(_title("Control force u(t)", responses), fontsize=10)
-    return fig
+    return _one_signal(responses, lambda r: r.u, "u (N)", "Control force u(t)")
 
 
 def _signals(r: Response):
