@@ -86,8 +86,10 @@ class Cluster:
         return self.client.run(os.getpid)
 
     def close(self):
-        if self.client.status == "running":
+        try:
             self.client.close(timeout=5)
+        except Exception:  # the scheduler may be gone
+            pass
         for proc in self.procs:
             try:
                 os.killpg(proc.pid, signal.SIGKILL)
