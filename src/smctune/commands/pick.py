@@ -31,7 +31,8 @@ def pick_row(front: pd.DataFrame, pick: str, source: str) -> int:
     try:
         index = int(pick)
     except ValueError:
-        raise UserError(f"--pick: expected knee, compromise or a row index (got {pick!r})") from None
+        message = f"--pick: expected knee, compromise or a row index (got {pick!r})"
+        raise UserError(message) from None
     if not 0 <= index < len(front):
         raise UserError(f"--pick {index}: the Pareto set has rows 0..{len(front) - 1}")
     return index
