@@ -215,3 +215,20 @@ def test_resume_may_change_only_execution(tmp_path):
     tune("--resume", run, "--generations", 3, "--set", "execution.threads=2", "--quiet")
     tune("--config", cfg, "--run-id", "d", "--generations", 3, "--quiet")
     assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "d")
+
+
+def test_compiled_engine_archives_are_bit_identical_and_match_reference_statuses(tmp_path):
+    cfg = write_tiny(tmp_path, generations=3, engine="compiled", threads=2)
+    tune("--config", cfg, "--run-id", "a", "--quiet")
+    tune("--config", cfg, "--run-id", "b", "--quiet")
+    a, b = archive_bytes(tmp_path / "runs" / "a"), archive_bytes(tmp_path / "runs" / "b")
+    assert a == b
+    gen0 = pd.read_parquet(tmp_path / "runs" / "a" / "generations" / "gen_000000.parquet")
+    ref = write_tiny(tmp_path / "r" if (tmp_path / "r").mkdir() is None else None, generations=1)
+    tune("--config", ref, "--run-id", "r", "--quiet")
+    gen0_ref = pd.read_parquet(tmp_path / "r" / "runs" / "r" / "generations" / "gen_000000.parquet")
+    assert list(gen0["status"]) == list(gen0_ref["status"])
+    ok = gen0["status"] == "ok"
+    np.testing.assert_allclose(
+        gen0.loc[ok, "itae_theta1"], gen0_ref.loc[ok, "itae_theta1"], rtol=1e-9
+    )
