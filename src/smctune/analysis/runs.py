@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from smctune import config as config_mod
-from smctune import evaluation, linear
+from smctune import evaluation
 from smctune import status as st
 from smctune.archive.rundir import RunDir
 from smctune.commands.pick import pick_row
@@ -404,7 +404,7 @@ def simulate(
     X = table[names].to_numpy(dtype=float)
     res = evaluation.simulate(setup, X, record=True)
     tr = res.trajectory
-    n2 = 2 * setup.plant.n
+    zero_dyn = setup.zero_dynamics(X)
     condition = describe_condition(cfg)
     sc = cfg.scenario
     out = []
@@ -412,8 +412,7 @@ def simulate(
         metrics = {m: float(res.metrics[m][p, scenario]) for m in setup.metric_names}
         metrics["status"] = st.NAMES[int(res.status[p, scenario])]
         metrics["t_fail"] = float(res.t_fail[p, scenario])
-        poles = linear.zero_dynamics_poles(setup.plant, X[p, :n2], X[p, n2])
-        metrics["zero_dyn_max_re"] = float(poles.real.max())
+        metrics["zero_dyn_max_re"] = float(zero_dyn[p])
         out.append(
             Response(
                 name=str(label),
