@@ -22,6 +22,18 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+class _Committed:
+    """After each committed generation: record it in the manifest, then report progress."""
+
+    def __init__(self, run: RunDir, manifest: dict, progress: Progress):
+        self.run, self.manifest, self.progress = run, manifest, progress
+
+    def update(self, gen: int, stats: dict) -> None:
+        self.manifest |= {"generations_done": gen, "updated": now()}
+        self.run.write_manifest(self.manifest)
+        self.progress.update(gen, stats)
+
+
 def _new_run_path(cfg, config_file: str, run_id: str | None) -> Path:
     root = Path(cfg.archive.root)
     if run_id:
@@ -101,18 +113,11 @@ def run_search(args) -> int:
         objectives = list(setup.objectives)
         progress = Progress(done + 1, target, objectives, quiet=args.quiet)
         previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-
-        def committed(gen, stats):
-            manifest["generations_done"] = gen
-            manifest["updated"] = now()
-            run.write_manifest(manifest)
-            progress_update(gen, stats)
-
-        progress_update = progress.update
-        progress.update = committed
         try:
             with make_evaluator(cfg, setup) as evaluator:
-                stats = run_generations(cfg, setup, run, target, progress, evaluator)
+                stats = run_generations(
+                    cfg, setup, run, target, _Committed(run, manifest, progress), evaluator
+                )
         except (KeyboardInterrupt, BackendLost) as stop:
             progress.close()
             manifest |= {"status": "interrupted", "updated": now()}
