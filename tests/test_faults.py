@@ -156,7 +156,7 @@ def test_twenty_kills_at_random_moments_lose_nothing(tmp_path):
     wait for the next committed generation and strike a random fraction of a
     generation later (during simulation, pymoo, or the writes).
     """
-    gens = 40
+    gens = 80  # long enough that 20 kills always land before the end, on any machine
     cfg = write_tiny(tmp_path, generations=gens)
     tune("--config", cfg, "--run-id", "whole", "--quiet")
     reference = archive_bytes(tmp_path / "runs" / "whole")
@@ -173,7 +173,7 @@ def test_twenty_kills_at_random_moments_lose_nothing(tmp_path):
             time.sleep(rng.uniform(0.0, 1.5))
         else:
             wait_for_generation(run, before + 1, proc)
-            time.sleep(rng.uniform(0.0, 0.2))
+            time.sleep(rng.uniform(0.0, 0.1))
         assert proc.poll() is None, "the run finished before 20 kills; make it longer"
         proc.send_signal(signal.SIGKILL)
         proc.wait()
