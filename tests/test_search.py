@@ -55,8 +55,9 @@ def test_killed_run_resumes_bit_identical(tmp_path, sig):
     assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "whole")
 
 
-def test_resume_of_finished_run_and_extension(tmp_path):
-    cfg = write_tiny(tmp_path, generations=3)
+@pytest.mark.parametrize("variant", ["gamultiobj", "nsga2"])
+def test_resume_of_finished_run_and_extension(tmp_path, variant):
+    cfg = write_tiny(tmp_path, generations=3, variant=variant)
     tune("--config", cfg, "--run-id", "r", "--quiet")
     run = tmp_path / "runs" / "r"
     out = tune("--resume", run)
