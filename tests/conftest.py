@@ -27,3 +27,11 @@ def random_states(plant, rng, count, scale=0.8):
     x[:, 0::2] *= scale
     x[:, 1::2] *= 2.0
     return x
+
+
+def assert_identical(a, b, row_a=slice(None), row_b=slice(None)):
+    """Two SimResults (or the given candidate rows of them) are equal bit for bit."""
+    np.testing.assert_array_equal(a.status[row_a], b.status[row_b])
+    np.testing.assert_array_equal(a.t_fail[row_a], b.t_fail[row_b])
+    for name in a.metrics:
+        np.testing.assert_array_equal(a.metrics[name][row_a], b.metrics[name][row_b], err_msg=name)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import PAPER_X0, TABLE2
+from conftest import PAPER_X0, TABLE2, assert_identical
 from smctune import status as st
 from smctune.controller import ControllerOptions, Gains, closed_loop, sliding_offset
 from smctune.disturbance import DisturbanceSpec
@@ -68,11 +68,7 @@ def test_one_candidate_equals_its_slice_of_a_batch(rng):
     sc = scenarios(plant, "smooth", x0=PAPER_X0, t_final=1.0, count=2)
     batch = simulate(plant, G, sc)
     for i in (0, 6, 7):
-        one = simulate(plant, G[i], sc)
-        np.testing.assert_array_equal(one.status[0], batch.status[i])
-        np.testing.assert_array_equal(one.t_fail[0], batch.t_fail[i])
-        for name, values in batch.metrics.items():
-            np.testing.assert_array_equal(one.metrics[name][0], values[i], err_msg=name)
+        assert_identical(simulate(plant, G[i], sc), batch, 0, i)
 
 
 @pytest.mark.parametrize("design", ["poles", "lqr"])

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
+from conftest import assert_identical
 from smctune import status as st
 from smctune.controller import ControllerOptions
 from smctune.disturbance import DisturbanceSpec
@@ -212,13 +213,6 @@ def test_singular_and_zero_B_like_the_reference():
 
 
 # -- compaction of the surviving lanes ------------------------------------------------
-def assert_identical(a, b):
-    np.testing.assert_array_equal(a.status, b.status)
-    np.testing.assert_array_equal(a.t_fail, b.t_fail)
-    for name in a.metrics:
-        np.testing.assert_array_equal(a.metrics[name], b.metrics[name], err_msg=name)
-
-
 @pytest.mark.parametrize("name", ["dipc", "cartpole"])
 def test_compaction_mid_run_changes_nothing(name):
     # 96 candidates, 3 units per scenario: most fail within the first epochs,
@@ -244,11 +238,7 @@ def test_compaction_keeps_a_candidate_equal_to_its_slice():
     assert stats["compactions"] >= 1
     survivors = np.flatnonzero((batch.status == st.OK).all(axis=1))
     for i in (0, survivors[-1], len(gains) - 1):  # lanes that move to other units and lanes
-        one = ksim(plant, gains[i], sc)
-        np.testing.assert_array_equal(one.status[0], batch.status[i])
-        np.testing.assert_array_equal(one.t_fail[0], batch.t_fail[i])
-        for name in batch.metrics:
-            np.testing.assert_array_equal(one.metrics[name][0], batch.metrics[name][i])
+        assert_identical(ksim(plant, gains[i], sc), batch, 0, i)
 
 
 # -- determinism -------------------------------------------------------------------
@@ -267,10 +257,7 @@ def test_two_calls_are_bit_identical_for_any_thread_count():
         numba.set_num_threads(threads)
     c = ksim(plant, gains, sc)
     for other in (b, c):
-        np.testing.assert_array_equal(a.status, other.status)
-        np.testing.assert_array_equal(a.t_fail, other.t_fail)
-        for name in a.metrics:
-            np.testing.assert_array_equal(a.metrics[name], other.metrics[name])
+        assert_identical(a, other)
 
 
 def test_one_candidate_equals_its_slice_of_a_batch():
@@ -279,11 +266,7 @@ def test_one_candidate_equals_its_slice_of_a_batch():
     sc = scenarios(plant, "held", PAPER_X0["dipc"], count=2)
     batch = ksim(plant, gains, sc)
     for i in (0, 1, 33, len(gains) - 1):  # different lanes of different work units
-        one = ksim(plant, gains[i], sc)
-        np.testing.assert_array_equal(one.status[0], batch.status[i])
-        np.testing.assert_array_equal(one.t_fail[0], batch.t_fail[i])
-        for name in batch.metrics:
-            np.testing.assert_array_equal(one.metrics[name][0], batch.metrics[name][i])
+        assert_identical(ksim(plant, gains[i], sc), batch, 0, i)
 
 
 # -- contract ---------------------------------------------------------------------
