@@ -75,13 +75,3 @@ def cos(x):
     if isinstance(x, Dual):
         return Dual(np.cos(x.val), -np.sin(x.val) * x.der)
     return np.cos(x)
-
-
-def value(x):
-    """The value part of ``x`` (``x`` itself if it is not a Dual)."""
-    return x.val if isinstance(x, Dual) else x
-
-
-def derivative(x):
-    """The derivative part of ``x`` (zero if it is not a Dual)."""
-    return x.der if isinstance(x, Dual) else np.zeros_like(x)

@@ -61,11 +61,6 @@ def generation_columns(
     return out
 
 
-def generation_frame(pop, gen, gain_names, columns) -> pd.DataFrame:
-    """:func:`generation_columns` as a DataFrame."""
-    return pd.DataFrame(generation_columns(pop, gen, gain_names, columns))
-
-
 def population_from_frame(
     frame: pd.DataFrame, gain_names: list[str], columns: list[str], objectives: list[str]
 ) -> Population:

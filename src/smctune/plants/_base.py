@@ -17,7 +17,6 @@ the controller gets the exact time derivatives f' and b'.
 
 from __future__ import annotations
 
-import dataclasses
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
@@ -107,12 +106,8 @@ class Plant(ABC):
         """Potential energy V(q) (J)."""
 
     # -- derived, shared by every plant -------------------------------------
-    def with_params(self, **changes) -> Plant:
-        """A copy of this plant with some parameters replaced (arrays allowed)."""
-        return type(self)(dataclasses.replace(self.params, **changes))
-
     def f_b_lists(self, x, params=None):
-        """F and b as lists of n entries, for an array or Dual state (..., 2n)."""
+        """Drift f and input gain b, n-entry lists, for an array or Dual state (..., 2n)."""
         p = self.params if params is None else params
         q, qd = split_state(x, self.n)
         M = self.mass_matrix(q, p)

@@ -18,7 +18,6 @@ import numpy as np
 from pymoo.core.infill import InfillCriterion
 from pymoo.core.population import Population
 from pymoo.core.survival import Survival
-from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_function
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from pymoo.util.randomized_argsort import randomized_argsort
@@ -121,8 +120,3 @@ class ParetoFractionSurvival(Survival):
                 pop[i].set("crowding", cd[j])
             survivors.extend(front[keep])
         return pop[survivors]
-
-
-def textbook_survival() -> Survival:
-    """Pymoo's NSGA-II survival."""
-    return RankAndCrowding()
