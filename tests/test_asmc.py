@@ -209,17 +209,17 @@ def test_constraint_values_grade_survival_and_squash_excess():
         "itau": np.array([10.0, 1e9, 1.0, 10.0]),
         "umax": np.array([50.0, 1e9, 1.0, 50.0]),
         "final_error": np.array([0.01, 9.0, 0.1, 0.01]),
-        "settling_time": np.array([3.0, np.inf, np.inf, 9.0]),
+        "late_peak": np.array([0.01, np.inf, 0.1, 0.06]),
         "zero_dyn_max_re": np.array([-1.0, 5.0, 3.0, np.nan]),
     }
     bounds = {"itau": 20.0, "umax": 100.0, "final_error": 0.05, "zero_dynamics_margin": 0.1}
-    bounds["settling_time"] = 8.0
+    bounds["late_peak"] = 0.05  # the settling band, after the deadline
     G = constraint_values(res, bounds, t_final=10.0)
     names = dict(zip(CONSTRAINTS, range(len(CONSTRAINTS)), strict=True))
     assert np.all(G[0] <= 0)  # feasible
     assert 0 < G[1].clip(min=0).sum() < 1  # survives: violation below any failure's
-    assert G[1, names["g_settle"]] == pytest.approx(0.2)  # never settled: the squash's limit
+    assert G[1, names["g_settle"]] == pytest.approx(0.2)  # unbounded late peak: the squash's limit
     assert G[2].clip(min=0).sum() == pytest.approx(1.75)
     assert np.all(G[2, : names["g_stability"]] == 0)  # a failure counts only as a failure
-    assert G[3, names["g_settle"]] == pytest.approx((9 / 8 - 1) / (5 * (9 / 8)))
+    assert G[3, names["g_settle"]] == pytest.approx((0.06 / 0.05 - 1) / (5 * (0.06 / 0.05)))
     assert G[3, names["g_zero"]] > 0  # no sliding dynamics counts as unstable

@@ -56,6 +56,9 @@ def test_overrides_are_typed_and_dotted():
         ("execution.engine='gpu'", "execution.engine"),
         ("scenario.disturbance.kind='spiky'", "scenario.disturbance.kind"),
         ("algorithm.generations='many'", "algorithm.generations"),
+        ("controller.name='pid'", "controller.name"),
+        ("controller.phi=-0.1", "controller.phi"),
+        ("controller.switch='smooth'", "controller.switch"),
     ],
 )
 def test_bad_values_name_the_file_and_key(override, key):

@@ -113,9 +113,17 @@ class ScenarioConfig(Section):
 
 
 class ControllerConfig(Section):
-    """``[controller]``: the control family, its measurement and the singularity threshold."""
+    """``[controller]``: the control family, its options, its measurement and the
+    singularity threshold.
+
+    ``switch`` and ``phi`` are family options (``asmc``: switch "sign" or
+    "tanh" with width phi; ``smc``: the boundary layer phi); None takes the
+    family's default, and giving one to a family without it is an error.
+    """
 
     name: str = "asmc"
+    switch: Literal["sign", "tanh"] | None = None
+    phi: PositiveFloat | None = None
     measurement: Literal["measured", "model"] = "measured"
     singular_tol: Annotated[float, Field(gt=0, lt=1)] = 1e-6
 
@@ -126,9 +134,21 @@ class ControllerConfig(Section):
             raise ValueError(f"unknown controller {v!r}; expected one of {sorted(CONTROLLERS)}")
         return v
 
+    @model_validator(mode="after")
+    def _options(self):
+        family = CONTROLLERS[self.name]
+        for key in ("switch", "phi"):
+            if getattr(self, key) is not None and key not in family.option_defaults:
+                raise _at(key, f"is not an option of controller {self.name!r}")
+        return self
+
+    def options(self) -> dict:
+        """The family's options given in the config."""
+        return {k: v for k in ("switch", "phi") if (v := getattr(self, k)) is not None}
+
     def build(self):
-        """The control family."""
-        return CONTROLLERS[self.name]()
+        """The control family, with its options."""
+        return CONTROLLERS[self.name](**self.options())
 
 
 class ObjectivesConfig(Section):
@@ -267,20 +287,27 @@ class Config(Section):
         for key in self.scenario.perturbation:
             if key not in param_fields:
                 raise _at(f"scenario.perturbation.{key}", f"unknown parameter of {plant.name!r}")
-        for key in self.search.bounds:
-            if key not in names:
+        logs = CONTROLLERS[self.controller.name]().log_scaled(n)
+        others = {v for family in CONTROLLERS.values() for v in family().variables(n)}
+        for key, (lo, _) in self.search.bounds.items():
+            if key not in others:
                 raise _at(f"search.bounds.{key}", f"unknown decision variable; expected {names}")
+            if key in logs and not lo > 0:
+                why = f"must be > 0: it is searched in log10 (got {lo})"
+                raise _at(f"search.bounds.{key}", why)
         allowed = [f"itae_{c}" for c in coords]
         for name in self.objectives.names or []:
             if name not in allowed:
                 raise _at("objectives.names", f"unknown objective {name!r}; expected {allowed}")
         if self.objectives.names is not None and not self.objectives.names:
             raise _at("objectives.names", "needs at least one objective")
+        families = {name: family().variables(n) for name, family in CONTROLLERS.items()}
         for set_name, gains in self.gain_sets.items():
-            missing = [g for g in names if g not in gains]
-            extra = [g for g in gains if g not in names]
-            if missing or extra:
-                raise _at(f"gain_sets.{set_name}", f"needs exactly {names}")
+            if not any(set(gains) == set(v) for v in families.values()):
+                raise _at(
+                    f"gain_sets.{set_name}",
+                    f"needs exactly the variables of a controller; {self.controller.name}: {names}",
+                )
         return self
 
     # -- derived views ---------------------------------------------------------
@@ -294,6 +321,22 @@ class Config(Section):
         """The controller's decision variables, in archive order."""
         return CONTROLLERS[self.controller.name]().variables(self.n)
 
+    def family_gain_sets(self) -> dict[str, dict[str, float]]:
+        """The gain sets of the configured controller (a set of another family's
+        variables stays in the config, unused, so that one config serves every family).
+        """
+        names = set(self.variable_names)
+        return {k: v for k, v in self.gain_sets.items() if set(v) == names}
+
+    def family_bounds(self) -> dict[str, tuple[float, float]]:
+        """``[search.bounds]`` entries of the configured controller's variables."""
+        names = set(self.variable_names)
+        return {k: v for k, v in self.search.bounds.items() if k in names}
+
+    def space(self):
+        """The decision space: variables, bounds, and which are searched in log10."""
+        return self.controller.build().space(self.n, self.family_bounds())
+
     @property
     def objective_names(self) -> list[str]:
         """Objective metric names, in order."""
@@ -301,14 +344,9 @@ class Config(Section):
         return list(self.objectives.names or [f"itae_{c}" for c in coords])
 
     def bounds(self) -> tuple[list[float], list[float]]:
-        """Lower and upper bounds, in :attr:`variable_names` order."""
-        defaults = self.controller.build().default_bounds(self.n)
-        lo, hi = [], []
-        for name in self.variable_names:
-            a, b = self.search.bounds.get(name, defaults[name])
-            lo.append(float(a))
-            hi.append(float(b))
-        return lo, hi
+        """Lower and upper bounds (in the variables' own units), in :attr:`variable_names` order."""
+        space = self.space()
+        return list(space.lower), list(space.upper)
 
     def digest(self) -> str:
         """SHA-256 of what defines a run's results (what resume compares).

@@ -11,7 +11,7 @@ import numpy as np
 
 from smctune import objectives as obj
 from smctune.config import Config
-from smctune.controllers import Controller
+from smctune.controllers import Controller, DecisionSpace
 from smctune.plants import Plant
 from smctune.plants.linear import linearise
 from smctune.scenarios import DisturbanceSpec, Scenarios, build_scenarios
@@ -32,6 +32,7 @@ class Setup:
     objective_aggregate: str
     constraint_aggregate: str
     linearisation: tuple[np.ndarray, np.ndarray]  # A (2n, 2n), b (2n,) at the equilibrium
+    space: DecisionSpace  # the controller's variables as searched
 
     @property
     def gain_names(self) -> list[str]:
@@ -83,6 +84,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         coordinate=tuple(float(sc.limits[c]) for c in plant.coordinate_names),
         diverge_limit=sc.diverge_limit,
         settle_band=sc.settle_band,
+        settle_after=cfg.constraints.settling_time_max,
     )
     return Setup(
         plant=plant,
@@ -95,6 +97,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         objective_aggregate=cfg.objectives.aggregate,
         constraint_aggregate=cfg.constraints.aggregate,
         linearisation=linearise(plant),
+        space=cfg.space(),
     )
 
 

@@ -13,10 +13,15 @@ from smctune.errors import UserError
 
 def from_gain_set(cfg: Config, name: str, names: list[str]) -> pd.DataFrame:
     """One-row frame of the named gain set of ``cfg``."""
-    if name not in cfg.gain_sets:
-        known = ", ".join(sorted(cfg.gain_sets)) or "none"
+    usable = cfg.family_gain_sets()
+    if name in cfg.gain_sets and name not in usable:
+        raise UserError(
+            f"gain set {name!r} holds another controller's variables, not {cfg.controller.name}'s"
+        )
+    if name not in usable:
+        known = ", ".join(sorted(usable)) or "none"
         raise UserError(f"gain set {name!r} is not in the config (gain_sets: {known})")
-    values = cfg.gain_sets[name]
+    values = usable[name]
     return pd.DataFrame([[values[g] for g in names]], columns=names, index=[name])
 
 

@@ -14,9 +14,12 @@ Per (candidate, scenario) element, both engines accumulate while integrating
 | ``udot_max`` | max abs(u') at the steps' start, where the law defines u' (else NaN) |
 | ``settling_time`` | last grid time a coordinate is outside the band (inf: still at T) |
 | ``final_error`` | max_q abs(q) at the last valid state |
+| ``late_peak`` | max_q abs(q) after the settling deadline (after T/2 without one) |
 
 ``chatter_u`` is the chattering measure the transient does not dominate;
-``tv_u`` counts the transient too.
+``tv_u`` counts the transient too.  ``late_peak`` grades what ``settling_time``
+only dates: a design is settled by the deadline exactly when its late peak is
+inside the band, but the peak says by how much it misses.
 
 Per candidate, over its S scenarios (:func:`aggregate`): objectives by
 ``objectives.aggregate``, the constrained ``itau`` and ``umax`` by
@@ -32,7 +35,7 @@ import numpy as np
 from smctune import status as st
 
 EFFORT_METRICS = ("itau", "umax", "tv_u", "energy_u", "chatter_u", "udot_max")
-RESULT_METRICS = ("settling_time", "final_error")
+RESULT_METRICS = ("settling_time", "final_error", "late_peak")
 CONSTRAINTS = ("g_itau", "g_umax", "g_final", "g_settle", "g_zero", "g_stability")
 SOFT = len(CONSTRAINTS) - 1  # constraints on survivors, each squashed below 1 / SOFT
 
@@ -74,6 +77,17 @@ def effort_step(itau, umax, tv, energy, late_tv, udot_max, hdt, t0, t1, u0, u1, 
 def late_start(n_steps: int, dt: float) -> float:
     """The start of the horizon's second half (s): steps from here count in ``chatter_u``."""
     return 0.5 * n_steps * dt
+
+
+def settle_deadline(settle_after: float | None, n_steps: int, dt: float) -> float:
+    """The time (s) after which ``late_peak`` is taken: the deadline, else T / 2.
+
+    A deadline at or beyond the horizon T leaves only the last grid time: a
+    design is then settled when it is inside the band at T.
+    """
+    if settle_after is None:
+        return late_start(n_steps, dt)
+    return min(float(settle_after), (n_steps - 1) * dt)
 
 
 def chatter(late_tv: np.ndarray, n_steps: int, dt: float) -> np.ndarray:
@@ -148,8 +162,9 @@ def constraint_values(res: dict, bounds: dict, t_final: float) -> np.ndarray:
     """G (P, 6) from per-candidate results, in :data:`CONSTRAINTS` order.
 
     - ``g_itau``, ``g_umax``, ``g_final``, ``g_settle``: relative excess
-      itau / itau_max - 1 (umax, final_error and settling_time alike; a design
-      still outside the band at T has an infinite settling time);
+      itau / itau_max - 1 (umax and final_error alike); ``g_settle`` is
+      late_peak / settle_band - 1: settled by the deadline exactly when <= 0,
+      and graded by how far the state strays after it;
     - ``g_zero``: zero_dyn_max_re + zero_dynamics_margin (1/s): the linearised
       closed loop must be stable with that margin;
     - an excess v > 0 of these is squashed to v / (5 (1 + v)) < 1/5, so that
@@ -159,12 +174,13 @@ def constraint_values(res: dict, bounds: dict, t_final: float) -> np.ndarray:
       in [1, 2]: longer survival is better.  A failed candidate's other
       constraints are not counted (its integrals cover only [0, t_fail]).
 
-    ``bounds`` maps ``itau``, ``umax``, ``final_error`` and ``settling_time`` to their bounds
-    and ``zero_dynamics_margin`` to the required margin (1/s).
+    ``bounds`` maps ``itau``, ``umax``, ``final_error`` and ``late_peak`` to their bounds
+    (the last: the settling band, when there is a deadline) and
+    ``zero_dynamics_margin`` to the required margin (1/s).
     """
     failed = res["status"] != st.OK
     cols = []
-    for name in ("itau", "umax", "final_error", "settling_time"):
+    for name in ("itau", "umax", "final_error", "late_peak"):
         bound = bounds.get(name)
         if bound is None:
             cols.append(np.zeros(len(failed)))

@@ -27,10 +27,11 @@ def attach_results(pop, results: dict, columns: list[str], gen: int) -> None:
     pop.set(ROW, np.column_stack(parts))
 
 
-def generation_columns(
-    pop, gen: int, gain_names: list[str], columns: list[str]
-) -> dict[str, np.ndarray]:
+def generation_columns(pop, gen: int, space, columns: list[str]) -> dict[str, np.ndarray]:
     """One entry per column, one row per individual of ``pop``.
+
+    The variables appear in their own units under their names, and log-scaled
+    ones also as searched (``log10_<name>``), which is what a resume reads.
 
     ``rank`` is the non-dominated rank among feasible members (0 = first front)
     and -1 for infeasible ones, which rank by their violation ``cv`` instead;
@@ -47,7 +48,13 @@ def generation_columns(
         "born": rows[:, -1].astype(np.int32),
         "origin": np.array([o if isinstance(o, str) else MIXED_ORIGIN for o in origin], object),
     }
-    out |= {name: X[:, j].astype(float) for j, name in enumerate(gain_names)}
+    gains = space.to_gains(X.astype(float))
+    out |= {name: gains[:, j] for j, name in enumerate(space.names)}
+    out |= {
+        name: X[:, j].astype(float)
+        for j, (name, log) in enumerate(zip(space.search_names, space.log, strict=True))
+        if log
+    }
     out |= {name: rows[:, j] for j, name in enumerate(columns)}
     out |= {name: G[:, j].astype(float) for j, name in enumerate(CONSTRAINTS)}
     out["cv"] = cv
@@ -62,7 +69,7 @@ def generation_columns(
 
 
 def population_from_frame(
-    frame: pd.DataFrame, gain_names: list[str], columns: list[str], objectives: list[str]
+    frame: pd.DataFrame, space, columns: list[str], objectives: list[str]
 ) -> Population:
     """Rebuild the population of a generation file, attributes included."""
     codes = {name: i for i, name in enumerate(st.NAMES)}
@@ -75,7 +82,7 @@ def population_from_frame(
     rank = frame["rank"].to_numpy()
     crowd = frame["crowding"].to_numpy(float)
     pop = Population.new(
-        "X", frame[gain_names].to_numpy(float),
+        "X", frame[space.search_names].to_numpy(float),
         "F", frame[objectives].to_numpy(float),
         "G", frame[list(CONSTRAINTS)].to_numpy(float),
         "H", np.zeros((len(frame), 0)),

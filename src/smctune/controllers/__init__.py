@@ -7,9 +7,13 @@ from smctune.controllers.asmc import AdaptiveSMC as AdaptiveSMC
 from smctune.controllers.base import Controller as Controller
 from smctune.controllers.base import Law as Law
 from smctune.controllers.base import Signals as Signals
+from smctune.controllers.lqr import LQR as LQR
+from smctune.controllers.smc import SlidingModeControl as SlidingModeControl
+from smctune.controllers.space import DecisionSpace as DecisionSpace
+from smctune.controllers.sta import SuperTwisting as SuperTwisting
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    AdaptiveSMC.name: AdaptiveSMC,
+    family.name: family for family in (AdaptiveSMC, LQR, SlidingModeControl, SuperTwisting)
 }
 
 

@@ -12,6 +12,10 @@ with B = Σ c_{2i} b_i, Psi = Σ (c_{2i-1} + lam c_{2i}) b_i + c_{2i} b_i',
 F = Σ (c_{2i-1} + lam c_{2i}) f_i + c_{2i} f_i' + lam c_{2i-1} x_{2i} and
 G = beta c.r(0) exp(-beta t).  The terms in f' and b' are the projections
 pf, pb on the weights c_{2i}.
+
+Option ``switch``: ``sign`` (the paper's sgn(s)) or ``tanh``, which replaces
+sgn(s) by tanh(s / phi), a boundary layer of width ``phi``, to compare the
+chattering with and without one.
 """
 
 from __future__ import annotations
@@ -31,8 +35,23 @@ class AdaptiveSMC(Controller):
     name = "asmc"
     title = "adaptive sliding-mode control of the paper (eqs. 9-21)"
     reference = "Moeinkhah & Ahmadi Balootaki, eqs. 9-21, corrected as in docs/model.md"
+    law_text = """
+r = x' + lam x,  s = c.r - c.r(0) exp(-beta t)
+u' = -(Psi u + F + G + vhat sw(s) + xi s) / B,  vhat' = |s| / k
+B = sum c_2i b_i,  Psi = sum (c_2i-1 + lam c_2i) b_i + c_2i b_i'
+F = sum (c_2i-1 + lam c_2i) f_i + c_2i f_i' + lam c_2i-1 x_2i,  G = beta c.r(0) exp(-beta t)
+sw(s) = sgn(s), or tanh(s / phi) with switch = "tanh"
+"""
     states = ("u", "vhat")
     control_state = "u"
+    option_defaults = {"switch": "sign", "phi": 0.05}
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        if self.switch not in ("sign", "tanh"):
+            raise ValueError(f"asmc: switch must be 'sign' or 'tanh' (got {self.switch!r})")
+        if not (isinstance(self.phi, int | float) and self.phi > 0):
+            raise ValueError(f"asmc: phi must be > 0 (got {self.phi!r})")
 
     def variables(self, n):
         return gain_names(n)
@@ -72,7 +91,8 @@ class AdaptiveSMC(Controller):
         F = sum(w[i] * s.f[i] for i in range(n)) + s.pf
         F += lam * sum(c_pos[i] * s.x[2 * i + 1] for i in range(n))
         G = beta * decay
-        udot = -(Psi * u + F + G + vhat * sp.sign(sigma) + xi * sigma) / B
+        switch = sp.sign(sigma) if self.switch == "sign" else sp.tanh(sigma / self.phi)
+        udot = -(Psi * u + F + G + vhat * switch + xi * sigma) / B
         return Law(
             u=u,
             rates={"u": udot, "vhat": sp.Abs(sigma) / k},

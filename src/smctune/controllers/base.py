@@ -80,21 +80,56 @@ class Controller:
     """A control family: decision variables, states and its law.
 
     Class attributes a subclass sets: ``name``, ``title``, ``reference`` (the
-    law's source), ``states`` (state names, initially 0) and ``control_state``
-    (the state that is u when the law integrates u, else None).  Methods:
-    :meth:`variables`, :meth:`default_bounds` and :meth:`law`.  Instances hold
-    the family's options (e.g. a boundary layer), fixed for a run.
+    law's source), ``law_text`` (the law in a few lines, for ``tune
+    controllers``), ``states`` (state names, initially 0), ``control_state``
+    (the state that is u when the law integrates u, else None) and
+    ``option_defaults`` (the family's options, e.g. a boundary layer; an
+    instance holds them, fixed for a run).  Methods: :meth:`variables`,
+    :meth:`default_bounds` and :meth:`law`.
     """
 
     name: ClassVar[str]
     title: ClassVar[str]
     reference: ClassVar[str] = ""
+    law_text: ClassVar[str] = ""
     states: ClassVar[tuple[str, ...]] = ()
     control_state: ClassVar[str | None] = None
+    option_defaults: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, **options):
+        unknown = set(options) - set(self.option_defaults)
+        if unknown:
+            raise ValueError(
+                f"controller {self.name!r} has no option {sorted(unknown)[0]!r}; "
+                f"its options: {sorted(self.option_defaults) or 'none'}"
+            )
+        for key, value in (self.option_defaults | options).items():
+            setattr(self, key, value)
 
     def variables(self, n: int) -> list[str]:
         """Decision-variable names for a plant with n coordinates, in archive order."""
         raise NotImplementedError
+
+    def log_scaled(self, n: int) -> set[str]:
+        """Variables searched in log10 (weights that span decades)."""
+        return set()
+
+    def space(self, n: int, bounds: dict | None = None):
+        """The :class:`~smctune.controllers.space.DecisionSpace` of the variables.
+
+        ``bounds`` overrides :meth:`default_bounds` for some variables.
+        """
+        from smctune.controllers.space import DecisionSpace
+
+        names = self.variables(n)
+        full = self.default_bounds(n) | (bounds or {})
+        logs = self.log_scaled(n)
+        return DecisionSpace(
+            names=tuple(names),
+            lower=tuple(float(full[v][0]) for v in names),
+            upper=tuple(float(full[v][1]) for v in names),
+            log=tuple(v in logs for v in names),
+        )
 
     def derived_names(self, n: int) -> list[str]:
         """Per-candidate values the law uses beside its variables (computed by :meth:`derive`)."""
@@ -135,7 +170,28 @@ class Controller:
 
     def options(self) -> dict:
         """The family's options (they enter the generated code's key)."""
-        return {}
+        return {k: getattr(self, k) for k in self.option_defaults}
+
+    @classmethod
+    def describe(cls) -> str:
+        """A few lines for ``tune controllers``: variables, states, options and the law."""
+        example = cls()
+        lines = [f"{cls.name}: {cls.title}"]
+        lines.append(f"  variables (n = 2): {', '.join(example.variables(2))}")
+        logs = sorted(example.log_scaled(2))
+        if logs:
+            lines.append(f"  searched in log10: {', '.join(logs)}")
+        lines.append(f"  states: {', '.join(cls.states) or 'none'}")
+        from smctune.controllers.generate import plant_needs  # sympy: only for the listing
+
+        lines.append(f"  needs: {'; '.join(plant_needs(example)) or 'the state only'}")
+        if cls.option_defaults:
+            opts = ", ".join(f"{k} = {v!r}" for k, v in cls.option_defaults.items())
+            lines.append(f"  options: {opts}")
+        lines += [f"  {line}" for line in cls.law_text.strip().splitlines()]
+        if cls.reference:
+            lines.append(f"  reference: {cls.reference}")
+        return "\n".join(lines)
 
     def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self.options().items())

@@ -12,7 +12,7 @@ x, xd: 2n entries (state, measured x'); f, b: n; st: the states in the
 family's order; g: the gains in :meth:`Controller.variables` order, then its
 :meth:`Controller.derived_names`; ini: the constants in the law's ``init``
 order.  When the law has no singularity test, B and scale are 1; when it
-defines no u', udot is NaN.
+defines no u', udot is 0 and HAS_UDOT False.
 """
 
 from __future__ import annotations
@@ -62,6 +62,25 @@ def build_law(controller: Controller, n: int) -> tuple[Signals, Law]:
         if law.udot is None:
             law.udot = law.rates[controller.control_state]
     return signals, law
+
+
+def plant_needs(controller: Controller, n: int = 2) -> list[str]:
+    """What the law takes from the plant: f and b, their time derivatives, accelerations,
+    the linearisation (as the listing says it).
+    """
+    signals, law = build_law(controller, n)
+    exprs = [law.u, *law.rates.values(), *law.init.values()]  # not udot: only a metric
+    used = set().union(*(sp.sympify(e).free_symbols for e in exprs))
+    needs = []
+    if used & set(signals.f + signals.b):
+        needs.append("f and b of the nominal model")
+    if law.weights is not None and used & {signals.pf, signals.pb}:
+        needs.append("their time derivatives (projections)")
+    if used & set(signals.xdot[1::2]):
+        needs.append("the measured accelerations")
+    if controller.derived_names(n):
+        needs.append("the linearisation at the equilibrium")
+    return needs
 
 
 def _unpack(name: str, symbols) -> str:
@@ -134,7 +153,7 @@ def reference_source(controller: Controller, n: int) -> str:
     B, scale = law.singular if law.singular is not None else (1, 1)
     rates = {f"r_{k}": law.rates.get(k, 0) for k in s.states}
     signals = {f"s_{k}": v for k, v in law.signals.items()}
-    udot = {"udot": law.udot if law.udot is not None else sp.nan}
+    udot = {"udot": law.udot if law.udot is not None else sp.Integer(0)}
     outputs = rates | {"sing_B": B, "sing_scale": scale} | signals | udot
     out += _function(
         "rates",

@@ -38,12 +38,10 @@ def pole_placement_gains(plant: Plant, poles, params=None) -> tuple[np.ndarray, 
 
 def lqr_gains(plant: Plant, Q=None, R: float = 1.0, params=None) -> tuple[np.ndarray, float]:
     """(c, lam) from an LQR design; lam is minus the closed loop's slowest real pole."""
-    import scipy.linalg  # slow to import; only designs need it
+    from smctune.controllers.lqr import lqr_gain
 
     A, b = linearise(plant, params=params)
-    Q = np.eye(A.shape[0]) if Q is None else np.asarray(Q, float)
-    P = scipy.linalg.solve_continuous_are(A, b[:, None], Q, np.array([[R]]))
-    K = (b @ P) / R
+    K = lqr_gain(A, b, np.eye(A.shape[0]) if Q is None else np.asarray(Q, float), R)
     eig = np.linalg.eigvals(A - np.outer(b, K))
     real = eig[np.abs(eig.imag) < 1e-9].real
     if real.size == 0:
@@ -138,4 +136,39 @@ def linear_designs(plant, lo, hi, count, rng) -> list[np.ndarray]:
         c = c * alpha * rng.uniform(0.3, 0.95)
         rest = rng.uniform(lo[n2 + 1 :], hi[n2 + 1 :])
         out.append(np.r_[c, lam, rest])
+    return out
+
+
+def state_surface_max_re(A: np.ndarray, b: np.ndarray, c: np.ndarray, rate) -> np.ndarray:
+    """Largest real part (1/s) of the linearised loop on a surface s = c.x, batched.
+
+    Equivalent control plus a linear reaching term rate * s gives
+    u = -(c A + rate c) x / (c b), so x' = (A - b (c A + rate c) / (c b)) x: the
+    2n - 1 sliding dynamics and the reaching mode -rate.  ``rate`` None leaves
+    the reaching mode out (a law whose reaching is not linear near s = 0, such
+    as the super-twisting algorithm): the eigenvalue nearest 0 is dropped.
+
+    Parameters
+    ----------
+    A, b : ndarray (2n, 2n), (2n,)
+    c : ndarray (P, 2n)
+    rate : ndarray (P,) or None
+
+    Returns
+    -------
+    ndarray (P,), NaN where c b = 0.
+    """
+    c = np.atleast_2d(np.asarray(c, float))
+    cb = c @ b
+    r = np.zeros(len(c)) if rate is None else np.asarray(rate, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = (c @ A + r[:, None] * c) / cb[:, None]
+    out = np.full(len(c), np.nan)
+    ok = np.isfinite(K).all(axis=1)
+    if ok.any():
+        eig = np.linalg.eigvals(A[None] - b[None, :, None] * K[ok][:, None, :])
+        if rate is None:  # drop the s mode (at 0)
+            keep = np.argsort(np.abs(eig), axis=1)[:, 1:]
+            eig = np.take_along_axis(eig, keep, axis=1)
+        out[ok] = eig.real.max(axis=1)
     return out

@@ -53,15 +53,19 @@ class Loop:
     gains : ndarray (E, n_var), per element.
     params : the plant's Params with fields per element (:func:`stack_params`).
     options : ControllerOptions.
+    derived : dict of ndarray (E,), optional
+        The family's derived constants per element (an LQR's K), when the
+        caller computed them already; else computed here.
     """
 
-    def __init__(self, plant: Plant, controller: Controller, gains, params, options):
+    def __init__(self, plant: Plant, controller: Controller, gains, params, options, derived=None):
         self.plant, self.params, self.options = plant, params, options
         self.n = plant.n
         self.law = controller.equations(plant.n)
         columns = [np.asarray(gains[:, j]) for j in range(gains.shape[1])]
         if controller.derived_names(plant.n):  # e.g. an LQR's K, from the nominal model
-            derived = controller.derive(gains, *linearise(plant))
+            if derived is None:  # else computed by the caller, one row per row of gains
+                derived = controller.derive(gains, *linearise(plant))
             columns += [np.asarray(derived[k], float) for k in controller.derived_names(plant.n)]
         self.gains = tuple(columns)
         self.u_state = (
@@ -219,7 +223,12 @@ def simulate(
     n_states = len(controller.states)
     nz = 2 * n + n_states
 
-    loop = Loop(plant, controller, gains[cand], stack_params(scenarios.params, scen), options)
+    derived = None
+    if controller.derived_names(n):  # once per candidate, not per (candidate, scenario)
+        derived = {k: np.asarray(v, float)[cand]
+                   for k, v in controller.derive(gains, *linearise(plant)).items()}  # fmt: skip
+    params = stack_params(scenarios.params, scen)
+    loop = Loop(plant, controller, gains[cand], params, options, derived=derived)
     z = np.zeros((E, nz))
     z[:, : 2 * n] = scenarios.x0
     loop.start(z, D[scen, 0])
@@ -231,6 +240,8 @@ def simulate(
     late0 = obj.late_start(N, dt)
     err0 = np.abs(z[:, 0 : 2 * n : 2])
     last_out = np.where((err0 > limits.settle_band).any(axis=1), 0.0, -1.0)
+    settle_after = obj.settle_deadline(limits.settle_after, N, dt)
+    late_peak = np.zeros(E)
     code = np.zeros(E, dtype=np.int8)
     t_fail = np.full(E, np.nan)
     u_all = np.asarray(u, dtype=float).copy()
@@ -281,6 +292,8 @@ def simulate(
         for m, v in zip(effort, new, strict=True):
             m[ia] = v
         last_out[ia] = np.where((e_new > limits.settle_band).any(axis=1), t1, last_out[ia])
+        if t1 > settle_after:
+            late_peak[ia] = np.maximum(late_peak[ia], e_new.max(axis=1))
         z[ia] = zn
         u_all[ia] = u_n
         if record:
@@ -305,7 +318,7 @@ def simulate(
         udot_max = np.full(E, np.nan)
     columns = [itae[:, i] for i in range(n)]
     columns += [itau, umax, tv_u, energy, obj.chatter(late_tv, N, dt), udot_max]
-    columns += [settling, final_error]
+    columns += [settling, final_error, late_peak]
     metrics = {name: col.reshape(P, S) for name, col in zip(names, columns, strict=True)}
     result = SimResult(metrics=metrics, status=code.reshape(P, S), t_fail=t_fail.reshape(P, S))
     if record:

@@ -21,7 +21,9 @@ def make_sampling(cfg: Config, plant, controller):
     if cfg.algorithm.sampling == "uniform":
         return UniformSampling()
     names = cfg.variable_names
-    sets = [np.array([g[name] for name in names]) for _, g in sorted(cfg.gain_sets.items())]
+    sets = [
+        np.array([g[name] for name in names]) for _, g in sorted(cfg.family_gain_sets().items())
+    ]
     return LinearisedSampling(plant, controller, sets)
 
 

@@ -57,10 +57,11 @@ def make_problem(cfg: Config, setup: Setup, evaluator=None) -> TuningProblem:
         "itau": c.itau_max,
         "umax": c.umax_max,
         "final_error": c.final_error_max,
-        "settling_time": c.settling_time_max,
+        # settled by the deadline <=> the late peak inside the band; the peak grades a miss
+        "late_peak": None if c.settling_time_max is None else cfg.scenario.settle_band,
         "zero_dynamics_margin": c.zero_dynamics_margin,
     }
-    return TuningProblem(setup, cfg.bounds(), limits, evaluator)
+    return TuningProblem(setup, limits, evaluator)
 
 
 def generation_stats(columns: dict, objectives, hv_ref) -> dict:
@@ -85,7 +86,7 @@ def start_algorithm(cfg: Config, setup: Setup, problem, run: RunDir, state):
         return algorithm
     frame = pd.read_parquet(run.generation_path(state.generation))
     algorithm.pop = population_from_frame(
-        frame, setup.gain_names, setup.candidate_columns, list(setup.objectives)
+        frame, setup.space, setup.candidate_columns, list(setup.objectives)
     )
     algorithm.is_initialized = True
     algorithm.n_iter = state.n_iter
@@ -129,7 +130,7 @@ def run_generations(
         t2 = time.perf_counter()
         algorithm.tell(infills=pop)
         t3 = time.perf_counter()
-        table = generation_columns(algorithm.pop, gen, setup.gain_names, columns)
+        table = generation_columns(algorithm.pop, gen, setup.space, columns)
         data = parquet_bytes(table)
         run.write_generation(gen, data)
         integrity.record(run, gen, data)

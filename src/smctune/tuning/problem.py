@@ -17,13 +17,15 @@ from smctune.objectives import CONSTRAINTS, constraint_values
 class TuningProblem(Problem):
     """Controller tuning as a pymoo problem.
 
-    ``evaluator`` maps gains (P, n_var) to per-candidate result columns; it
-    defaults to the local engine of ``setup``.  The last results are kept in
-    ``last_results`` for the archive.
+    pymoo's decision vectors X are the searched values of ``setup.space``
+    (log10 for log-scaled variables); ``evaluator`` maps gains in their own
+    units (P, n_var) to per-candidate result columns and defaults to the local
+    engine of ``setup``.  The last results are kept in ``last_results`` for the
+    archive.
     """
 
-    def __init__(self, setup: Setup, bounds, limits: dict, evaluator=None):
-        lo, hi = bounds
+    def __init__(self, setup: Setup, limits: dict, evaluator=None):
+        lo, hi = setup.space.search_bounds()
         super().__init__(
             n_var=len(lo),
             n_obj=len(setup.objectives),
@@ -38,8 +40,8 @@ class TuningProblem(Problem):
         self.last_results: dict | None = None
 
     def _evaluate(self, X, out, *args, **kwargs):
-        X = np.asarray(X, dtype=float)
-        res = candidate_results(self.setup, X, self.evaluator(X))
+        gains = self.setup.space.to_gains(np.asarray(X, dtype=float))
+        res = candidate_results(self.setup, gains, self.evaluator(gains))
         self.last_results = res
         out["F"] = np.column_stack([res[name] for name in self.setup.objectives])
         out["G"] = constraint_values(res, self.limits, self.setup.scenarios.t_final)

@@ -39,11 +39,12 @@ class LinearisedSampling(UniformSampling):
         self.gain_sets = gain_sets
 
     def _do(self, problem, n_samples, random_state=None, **kwargs):
-        lo, hi = problem.xl, problem.xu
+        space = problem.setup.space  # designs and gain sets are in the variables' own units
+        lo, hi = np.asarray(space.lower), np.asarray(space.upper)
         sets = [g for g in self.gain_sets if np.all(g >= lo) and np.all(g <= hi)]
         want = int(round(LINEAR_SHARE * n_samples))
         designs = self.controller.linear_designs(self.plant, lo, hi, want, random_state)
-        seeds = (sets + designs)[:n_samples]
+        seeds = [space.to_search(g) for g in (sets + designs)[:n_samples]]
         n_uniform = n_samples - len(seeds)
-        uniform = random_state.uniform(lo, hi, (n_uniform, problem.n_var))
+        uniform = random_state.uniform(problem.xl, problem.xu, (n_uniform, problem.n_var))
         return np.vstack([np.array(seeds).reshape(-1, problem.n_var), uniform])

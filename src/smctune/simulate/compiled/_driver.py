@@ -120,7 +120,12 @@ def simulate(
     # The law's t = 0 constants by the reference's own code, element order as the reference.
     cand = np.repeat(np.arange(P), S)
     scen = np.tile(np.arange(S), P)
-    loop = Loop(plant, controller, gains[cand], stack_params(scenarios.params, scen), options)
+    derived = {}
+    if controller.derived_names(n):  # e.g. an LQR's K, from the nominal model: once per candidate
+        derived = controller.derive(gains, *linearise(plant))
+    per_element = {k: np.asarray(v, float)[cand] for k, v in derived.items()} or None
+    params = stack_params(scenarios.params, scen)
+    loop = Loop(plant, controller, gains[cand], params, options, derived=per_element)
     n_rates = 2 * n + len(controller.states)
     loop.start(np.broadcast_to(x0[:n_rates], (P * S, n_rates)).copy(), D[scen, 0])
     ini = {k: v.reshape(P, S).T for k, v in zip(loop.law.INIT, loop.init, strict=True)}
@@ -128,9 +133,7 @@ def simulate(
     k_scen = stack_params(scenarios.params, np.arange(S)).resolved()
     cst = np.ascontiguousarray(_columns(kernel.scenario_constants(k_scen), (1, S))[0].T)
     g = {name: gains[None, :, j] for j, name in enumerate(names)}
-    if controller.derived_names(n):  # e.g. an LQR's K, from the nominal model
-        derived = controller.derive(gains, *linearise(plant))
-        g |= {k: np.asarray(v, float)[None] for k, v in derived.items()}
+    g |= {k: np.asarray(v, float)[None] for k, v in derived.items()}
     k_elem = {key: np.asarray(v, float).reshape(-1, 1) for key, v in k_scen.items()}
     lanes = np.ascontiguousarray(_columns(kernel.lane_constants(g, ini, k_elem), (S, P)))
 
@@ -139,6 +142,7 @@ def simulate(
     lim_angle = np.where(units == "rad", lim, np.inf)
     lim_rail = np.where(units == "m", lim, np.inf)
     last_out0 = 0.0 if (np.abs(x0[0 : 2 * n : 2]) > limits.settle_band).any() else -1.0
+    settle_after = float(obj.settle_deadline(limits.settle_after, N, dt))
 
     z_out = np.empty((S, nz, P))
     met = np.empty((S, n + N_METRICS_EXTRA, P))
@@ -155,8 +159,8 @@ def simulate(
         return kernel.run(
             unit_s[a:b], unit_lo[a:b], unit_m[a:b], x0, cst, D, lanes, float(dt), int(N),
             options.measurement == "measured", float(options.singular_tol), lim_angle, lim_rail,
-            float(limits.diverge_limit), float(limits.settle_band), last_out0, compact,
-            bool(record), traj, z_out, met, code, t_fail,
+            float(limits.diverge_limit), float(limits.settle_band), settle_after, last_out0,
+            compact, bool(record), traj, z_out, met, code, t_fail,
         )  # fmt: skip
 
     spans = [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
@@ -170,12 +174,13 @@ def simulate(
 
     code = code.T.copy()
     m = [met[:, r].T for r in range(n + N_METRICS_EXTRA)]
-    itae, (itau, umax, tv_u, energy, late_tv, udot_max, last_out) = m[:n], m[n:]
+    itae, (itau, umax, tv_u, energy, late_tv, udot_max, last_out, late_peak) = m[:n], m[n:]
     if not kernel.HAS_UDOT:
         udot_max = np.full((P, S), np.nan)
     columns = [*itae, itau, umax, tv_u, energy, obj.chatter(late_tv, N, dt), udot_max]
     columns.append(obj.settling_times(last_out, N, dt, code))
     columns.append(obj.final_errors(np.moveaxis(z_out[:, 0 : 2 * n : 2], 1, -1)).T)
+    columns.append(late_peak)
     metrics = {
         name: np.ascontiguousarray(col)
         for name, col in zip(obj.metric_names(plant.coordinate_names), columns, strict=True)

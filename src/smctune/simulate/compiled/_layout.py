@@ -18,8 +18,9 @@ LANES = 32
 (ZA, ZS, KA, ROK, LIM_A, LIM_R, ALIVE, CODE, T_FAIL, FLAGS, MET, G, SCRATCH, TOTAL,
  N, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT) = range(23)  # fmt: skip
 # Metric rows after the n ITAE rows: ITAU, max |u|, total variation of u, energy of u,
-# total variation in the horizon's second half, max |u'|, last time outside the band.
-N_METRICS_EXTRA = 7
+# total variation in the horizon's second half, max |u'|, last time outside the band,
+# the largest |position| after the settling deadline.
+N_METRICS_EXTRA = 8
 
 
 def make_layout(
@@ -40,9 +41,9 @@ def make_layout(
         inf for the others.
     alive, code, t_fail : 1.0 while the lane runs; status code (as a float);
         failure time (s).
-    flags : 4 rows of 0.0/1.0 work flags of the status check (diverged,
-        angle, rail, outside the settling band).
-    met : n + 7 rows: ITAE (n), then :data:`N_METRICS_EXTRA`.
+    flags : 5 work rows of the status check: 0.0/1.0 flags (diverged,
+        angle, rail, outside the settling band), then the step's largest |position|.
+    met : n + 8 rows: ITAE (n), then :data:`N_METRICS_EXTRA`.
     sig, udot : the law's n_signals signals and u' at the step's start
         (written by its first stage).
     g : the n_lane per-element constants (gains and what depends only on them).
@@ -61,7 +62,7 @@ def make_layout(
     code = alive + 1
     t_fail = code + 1
     flags = t_fail + 1
-    met = flags + 4
+    met = flags + 5
     sig = met + n + N_METRICS_EXTRA
     udot = sig + n_signals
     g = udot + 1

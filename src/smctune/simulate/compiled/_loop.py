@@ -87,7 +87,7 @@ def _copy_rows(w, dst, src, count):
 
 
 @njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band):
+def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
 
     Status as :func:`smctune.simulate.reference.check_state` (singular >
@@ -103,8 +103,9 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band):
     alive, code, t_fail, met = lay[ALIVE] * L, lay[CODE] * L, lay[T_FAIL] * L, lay[MET] * L
     flags = lay[FLAGS] * L
     f_bad, f_ang, f_rail, f_out = flags, flags + L, flags + 2 * L, flags + 3 * L
+    peak = flags + 4 * L
     u_row, udot = lay[U_ROW] * L, lay[UDOT] * L
-    for i in range(4 * L):
+    for i in range(5 * L):
         w[flags + i] = 0.0
     for j in range(2 * n):
         for p in range(L):
@@ -119,8 +120,10 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band):
             w[f_ang + p] = 1.0 if q > w[lim_a + i * L + p] else w[f_ang + p]
             w[f_rail + p] = 1.0 if q > w[lim_r + i * L + p] else w[f_rail + p]
             w[f_out + p] = 1.0 if q > band else w[f_out + p]
+            w[peak + p] = q if q > w[peak + p] else w[peak + p]
     n_alive = 0
-    m = met + n * L  # the effort metrics' rows, then the last time outside the band
+    m = met + n * L  # the effort metrics' rows, the last time outside the band, the late peak
+    due = t1 > settle_after
     for p in range(L):
         c = 2.0 if not (w[rok + p] > 0.0) else (
             1.0 if w[f_bad + p] > 0.0 else (
@@ -144,6 +147,8 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band):
             w[m + r * L + p] = new[r] if good else old[r]
         last = w[m + 6 * L + p]
         w[m + 6 * L + p] = t1 if good & (w[f_out + p] > 0.0) else last
+        top = w[m + 7 * L + p]
+        w[m + 7 * L + p] = w[peak + p] if good & due & (w[peak + p] > top) else top
     for i in range(n):
         for p in range(L):
             e_old = abs(w[za + 2 * i * L + p])
@@ -180,6 +185,7 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
         w[lay[TIME] * L + p] = np.nan
         w[lay[UDOT] * L + p] = 0.0
         w[met + (n + 6) * L + p] = last_out0
+        w[met + (n + 7) * L + p] = 0.0
     for i in range(n):
         for p in range(L):
             w[lay[LIM_A] * L + i * L + p] = lim_angle[i]
@@ -191,8 +197,8 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
 
 @njit(inline="always")
 def step_unit(
-    rhs, output, lay, w, s, k0, k1, cst_s, D, dt, measured, tol, diverge_limit, band, late0,
-    record, traj, idx,
+    rhs, output, lay, w, s, k0, k1, cst_s, D, dt, measured, tol, diverge_limit, band,
+    settle_after, late0, record, traj, idx,
 ):  # fmt: skip
     """Integrate a unit over steps [k0, k1); stops early once no lane is alive.
 
@@ -204,6 +210,8 @@ def step_unit(
     s : int, its scenario.
     cst_s : ndarray (n_const,), the plant constants of scenario s.
     D : ndarray (S, 2N + 1, n), the disturbance on the half-step grid.
+    band, settle_after : the settling band (rad or m) and the deadline (s) after
+        which the largest |position| is kept.
     late0 : the second half of the horizon starts here (s).
     record, traj, idx : when ``record``, every step's state rows and the law's
         signals go to traj (S, P, N + 1, nz + n_signals) at the lanes'
@@ -237,7 +245,7 @@ def step_unit(
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
-        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band)
+        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after)
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
@@ -360,8 +368,8 @@ def _pad(Wn, idxn, nu, fill, alive, n_rows):
 @njit(inline="always")
 def run_units(
     rhs, output, lay, unit_s, unit_lo, unit_m, x0, cst, D, lanes, dt, n_steps, measured, tol,
-    lim_angle, lim_rail, diverge_limit, band, last_out0, compact, record, traj, z_out, met_out,
-    code_out, tfail_out,
+    lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record, traj,
+    z_out, met_out, code_out, tfail_out,
 ):  # fmt: skip
     """Integrate a group of work units over the horizon, in epochs with compaction between them.
 
@@ -402,7 +410,7 @@ def run_units(
         for u in range(U):
             n_alive[u] = step_unit(
                 rhs, output, lay, W[u], us[u], k0, k1, cst[us[u]], D, dt, measured, tol,
-                diverge_limit, band, late0, record, traj, idx[u],
+                diverge_limit, band, settle_after, late0, record, traj, idx[u],
             )  # fmt: skip
         k0 = k1
         if k0 < n_steps:

@@ -78,14 +78,14 @@ HAS_UDOT = {has_udot}
 RUN_SOURCE = '''@njit(nogil=True, error_model="numpy", cache=True)
 def run(
     unit_s, unit_lo, unit_m, x0, cst, D, lanes, dt, n_steps, measured, tol,
-    lim_angle, lim_rail, diverge_limit, band, last_out0, compact, record, traj,
-    z_out, met_out, code_out, tfail_out,
+    lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record,
+    traj, z_out, met_out, code_out, tfail_out,
 ):
     """Integrate a group of work units (see smctune.simulate.compiled._loop)."""
     return run_units(
         rhs, {output}, LAYOUT, unit_s, unit_lo, unit_m, x0, cst, D, lanes, dt, n_steps,
-        measured, tol, lim_angle, lim_rail, diverge_limit, band, last_out0, compact,
-        record, traj, z_out, met_out, code_out, tfail_out,
+        measured, tol, lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0,
+        compact, record, traj, z_out, met_out, code_out, tfail_out,
     )
 '''
 

@@ -1,0 +1,190 @@
+"""The control families beside the paper's: their laws in closed loop, the LQR's gain
+against an independent computation, options, decision spaces and the listing."""
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, scenarios_for, small_x0
+from smctune import config
+from smctune import status as st
+from smctune.controllers import CONTROLLERS, DecisionSpace
+from smctune.errors import UserError
+from smctune.plants.linear import linearise
+from smctune.simulate.reference import simulate as reference
+
+
+def fd_linearisation(plant, h=1e-5):
+    """A (2n, 2n), b (2n,) by central differences of the plant's dynamics at the origin."""
+    n2 = 2 * plant.n
+    A = np.empty((n2, n2))
+    for j in range(n2):
+        e = np.zeros(n2)
+        e[j] = h
+        A[:, j] = (plant.dynamics(e, 0.0) - plant.dynamics(-e, 0.0)) / (2 * h)
+    b = (plant.dynamics(np.zeros(n2), h) - plant.dynamics(np.zeros(n2), -h)) / (2 * h)
+    return A, b
+
+
+def lqr_weights(plant):
+    """Bryson's rule: q = 1 / limit^2 on positions (a tenth on rates), r = 1 / umax^2."""
+    q_pos = np.array([1.0 / c.limit**2 for c in plant.coordinates])
+    q = np.column_stack([q_pos, 0.1 * q_pos]).ravel()
+    return np.r_[q, 1.0 / plant.effort.umax_max**2]
+
+
+def test_lqr_gain_matches_an_independent_riccati_solve(plant):
+    import scipy.linalg
+
+    weights = lqr_weights(plant)
+    n2 = 2 * plant.n
+    lqr = CONTROLLERS["lqr"]()
+    K = np.array(list(lqr.derive(weights[None], *linearise(plant)).values()))[:, 0]
+    A, b = fd_linearisation(plant)
+    P = scipy.linalg.solve_continuous_are(A, b[:, None], np.diag(weights[:n2]), [[weights[n2]]])
+    K_fd = (b @ P) / weights[n2]
+    np.testing.assert_allclose(K, K_fd, rtol=1e-8)
+    assert lqr.zero_dynamics(*linearise(plant), weights[None])[0] < 0
+
+
+def test_lqr_applies_minus_K_x_in_closed_loop(plant):
+    weights = lqr_weights(plant)
+    lqr = CONTROLLERS["lqr"]()
+    K = np.array(list(lqr.derive(weights[None], *linearise(plant)).values()))[:, 0]
+    res = reference(plant, lqr, weights[None], scenarios_for(plant, t_final=3.0), record=True)
+    assert res.status[0, 0] == st.OK
+    x, u = res.trajectory["x"][0, 0], res.trajectory["u"][0, 0]
+    np.testing.assert_allclose(u, -x @ K, rtol=1e-12, atol=1e-12 * np.abs(u).max())
+    assert np.abs(x[-1]).max() < 0.5 * np.abs(x[0]).max()  # it regulates
+
+
+def _design(plant, family):
+    """A decision vector of ``family`` whose surface comes from a linear design."""
+    space = family.space(plant.n)
+    lo, hi = np.array(space.lower), np.array(space.upper)
+    for seed in range(20):
+        for g in family.linear_designs(plant, lo, hi, 4, np.random.default_rng(seed)):
+            if family.zero_dynamics(*linearise(plant), g[None])[0] < -0.1:
+                return g
+    raise AssertionError(f"no stable {family.name} design for {plant.name}")
+
+
+def _named(family, plant, g, **values):
+    names = family.variables(plant.n)
+    g = g.copy()
+    for key, v in values.items():
+        g[names.index(key)] = v
+    return g
+
+
+def test_smc_reaches_its_surface_as_designed(plant):
+    """Nominal model, no disturbance: s' = -eta sat(s / phi) - xi s exactly."""
+    smc = CONTROLLERS["smc"](phi=0.05)
+    g = _named(smc, plant, _design(plant, smc), eta=2.0, xi=5.0)
+    sc = scenarios_for(plant, x0=small_x0(plant), t_final=2.0)
+    res = reference(plant, smc, g[None], sc, record=True)
+    assert res.status[0, 0] == st.OK
+    s, t = res.trajectory["s"][0, 0], res.trajectory["t"]
+    # The scalar reaching law, integrated on a 100x finer grid.
+    expect, value, fine = [s[0]], s[0], 100
+    h = (t[1] - t[0]) / fine
+    law = lambda v: -2.0 * np.clip(v / 0.05, -1, 1) - 5.0 * v  # noqa: E731
+    for _ in range(len(t) - 1):
+        for _ in range(fine):
+            value += h * law(value + 0.5 * h * law(value))
+        expect.append(value)
+    assert abs(s[0]) > 1e-3  # it had to reach
+    # RK4 of the whole loop loses order at the kinks of sat: 5e-6 |s(0)| measured.
+    np.testing.assert_allclose(s, expect, rtol=0, atol=2e-5 * abs(s[0]))
+
+
+def test_super_twisting_reaches_s_zero_in_finite_time(plant):
+    """Nominal model, no disturbance: |s| falls to round-off level and stays there."""
+    sta = CONTROLLERS["sta"]()
+    g = _named(sta, plant, _design(plant, sta), k1=3.0, k2=5.0)
+    sc = scenarios_for(plant, x0=small_x0(plant), t_final=3.0)
+    res = reference(plant, sta, g[None], sc, record=True)
+    assert res.status[0, 0] == st.OK
+    s = np.abs(res.trajectory["s"][0, 0])
+    assert s[0] > 1e-3
+    late = s[len(s) // 2 :]
+    assert late.max() < 1e-5 * s[0]  # second-order sliding: |s| ~ k2 dt^2, not ~ dt
+    x = res.trajectory["x"][0, 0]
+    assert abs(x[-1, 0]) < 0.5 * abs(x[0, 0])  # and the first angle decays on the surface
+
+
+def test_asmc_boundary_layer_tends_to_the_sign_switch():
+    """tanh(s / phi) is sgn(s) as phi -> 0, and a different law at phi = 0.05."""
+    from conftest import stabilising_asmc
+    from smctune.plants import PLANTS
+
+    plant = PLANTS["cartpole"]()
+    g = stabilising_asmc(plant)[None]
+    sc = scenarios_for(plant, "smooth", t_final=4.0, seed=3)
+    sign = reference(plant, CONTROLLERS["asmc"](), g, sc)
+    thin = reference(plant, CONTROLLERS["asmc"](switch="tanh", phi=1e-9), g, sc)
+    wide = reference(plant, CONTROLLERS["asmc"](switch="tanh", phi=0.05), g, sc)
+    assert sign.status[0, 0] == thin.status[0, 0] == wide.status[0, 0] == st.OK
+    for name in ("itae_theta", "itau", "umax", "energy_u"):
+        a, b = (r.metrics[name][0, 0] for r in (sign, thin))
+        assert b == pytest.approx(a, rel=1e-6), name
+    assert not np.allclose(wide.metrics["tv_u"], sign.metrics["tv_u"], rtol=1e-6, atol=0)
+
+
+def test_options_are_checked():
+    with pytest.raises(ValueError, match="no option 'phi'"):
+        CONTROLLERS["lqr"](phi=0.1)
+    with pytest.raises(ValueError, match="switch"):
+        CONTROLLERS["asmc"](switch="soft")
+    assert CONTROLLERS["smc"](phi=0.2).options() == {"phi": 0.2}
+    assert CONTROLLERS["asmc"]().options() == {"switch": "sign", "phi": 0.05}
+
+
+QUICK = ROOT / "configs" / "quick.toml"
+
+
+@pytest.mark.parametrize(
+    "overrides, key",
+    [
+        (["controller.name='lqr'", "controller.phi=0.1"], "controller.phi"),
+        (["controller.name='lqr'", "search.bounds.q1=[0.0, 1.0]"], "search.bounds.q1"),
+        (["search.bounds.q9=[0.1, 1.0]"], "search.bounds.q9"),
+    ],
+)
+def test_config_refuses_options_and_bounds_a_family_cannot_take(overrides, key):
+    with pytest.raises(UserError) as err:
+        config.load(QUICK, overrides)
+    assert str(err.value).startswith(f"{QUICK}: {key}:")
+
+
+def test_one_config_serves_every_family(controller):
+    """quick.toml's ASMC gain set stays in the config, unused, for the other families."""
+    cfg = config.load(QUICK, [f"controller.name='{controller.name}'"])
+    assert cfg.variable_names == controller.variables(3)
+    usable = cfg.family_gain_sets()
+    assert ("paper_table2" in usable) == (controller.name == "asmc")
+    if controller.name != "asmc":
+        from smctune.gains import from_gain_set
+
+        with pytest.raises(UserError, match="another controller"):
+            from_gain_set(cfg, "paper_table2", cfg.variable_names)
+
+
+def test_log_scaled_variables_are_searched_in_log10():
+    space = CONTROLLERS["lqr"]().space(2, {"r": (1e-2, 1e2)})
+    assert space.search_names[-1] == "log10_r" and all(space.log)
+    lo, hi = space.search_bounds()
+    np.testing.assert_allclose(lo[-1], -2.0) and np.testing.assert_allclose(hi[-1], 2.0)
+    X = np.random.default_rng(0).uniform(lo, hi, (50, len(lo)))
+    np.testing.assert_allclose(space.to_search(space.to_gains(X)), X, rtol=0, atol=1e-14)
+    with pytest.raises(ValueError, match="lower bound must be > 0"):
+        DecisionSpace(("q",), (0.0,), (1.0,), (True,))
+    linear = CONTROLLERS["smc"]().space(2)
+    assert linear.search_names == list(linear.names) and not any(linear.log)
+
+
+def test_the_listing_names_every_variable_and_the_law(controller):
+    text = controller.describe()
+    assert text.startswith(f"{controller.name}: ")
+    for name in controller.variables(2):
+        assert name in text
+    assert "u" in text and controller.reference in text
