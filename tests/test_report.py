@@ -26,6 +26,7 @@ FIGURES = [
     "front_3d",
     "front_pairs",
     "convergence",
+    "statuses",
     "gains_parallel",
     "sliding_surface",
     "adaptive_parameter",
@@ -109,19 +110,10 @@ def _unfinished(tmp_path, run):
     return [str(copy)]
 
 
-def _empty_front(tmp_path, run):
-    copy = tmp_path / "empty_front"
-    shutil.copytree(run, copy, ignore=shutil.ignore_patterns("report"))
-    front = pd.read_parquet(copy / "pareto.parquet")
-    front.iloc[:0].to_parquet(copy / "pareto.parquet")
-    return [str(copy)]
-
-
 BAD = {
     "missing run dir": (lambda tmp, run: [str(tmp / "nope")], "no such run directory"),
     "not a run": (lambda tmp, run: _not_a_run(tmp), "not a run directory"),
     "no pareto set": (_unfinished, "no Pareto set"),
-    "empty pareto set": (_empty_front, "Pareto set is empty"),
     "unknown gain set": (
         lambda tmp, run: [str(run), "--gain-set", "nope"],
         "gain set 'nope' is not in the config",
@@ -147,6 +139,68 @@ def test_bad_input_from_the_console(tmp_path):
     assert out.returncode == 2
     assert out.stderr.count("\n") == 1 and "no such run directory" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+FAILED_FIGURES = [
+    "convergence",
+    "statuses",
+    "sliding_surface",
+    "adaptive_parameter",
+    "state_theta1",
+    "state_theta2",
+    "state_z",
+    "control",
+]
+
+
+@pytest.fixture(scope="module")
+def failed_run(tmp_path_factory):
+    """The tiny search with an effort bound nothing meets (umax <= 1 N): no feasible design."""
+    folder = tmp_path_factory.mktemp("failed")
+    config = write_tiny(folder, generations=2)
+    tune("--config", config, "--run-id", "failed", "--quiet", "--set", "constraints.umax_max=1.0")
+    return folder / "runs" / "failed"
+
+
+def assert_figure(path):
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE and len(data) > 20_000, path.name
+    image = mpimg.imread(path)
+    assert image[..., :3].std() > 0.02, f"{path.name} looks blank"
+
+
+def test_report_of_a_run_without_a_feasible_design(failed_run):
+    run = load_run(failed_run)
+    assert not run.has_front and run.final_population["status"].eq("ok").any()
+    out = tune("report", failed_run)
+    assert out.returncode == 0, out.stderr
+    folder = failed_run / "report"
+    assert sorted(p.stem for p in folder.glob("*.png")) == sorted(FAILED_FIGURES)
+    for name in FAILED_FIGURES:
+        assert_figure(folder / f"{name}.png")
+    text = (folder / "report.md").read_text()
+    assert "No design met the constraints" in text
+    assert "**What binds:** `g_umax`" in text and "`constraints.umax_max`" in text
+    best = run.least_violating(1).iloc[0]
+    assert f"{best['c1']:.4g}" in text and "least-violating 1" in text
+    assert f"cv = {run.final_population['cv'].min():.4g}" in text
+    # the binding table counts the survivors that exceed the bound
+    pop = run.final_population
+    violated = int((pop["g_umax"] > 0).sum())
+    survivors = int(((pop["status"] == "ok") & (pop["g_umax"] > 0)).sum())
+    assert survivors > 0 and f"| g_umax | umax ≤ umax_max | {violated} | {survivors} |" in text
+    for name in FAILED_FIGURES:
+        assert f"({name}.png)" in text
+
+
+def test_convergence_without_a_feasible_design(failed_run):
+    run = load_run(failed_run)
+    h = hypervolume_history(run)
+    assert h.attrs["reference"] is None and (h["hypervolume"] == 0).all()
+    assert (h["best_cv"] > 0).all() and list(h["generation"]) == [0, 1, 2]
+    np.testing.assert_array_equal(h["best_cv"], run.history.groupby("generation")["cv"].min())
+    texts = [t.get_text() for t in fg.convergence(run).axes[0].texts]
+    assert "no feasible design in any generation" in texts
 
 
 def test_library(tiny_run, tmp_path):
@@ -192,10 +246,12 @@ def test_notebook_is_committed_without_outputs():
     assert all("outputs" not in c or c["outputs"] == [] for c in raw["cells"])
 
 
-def test_notebook_runs_end_to_end(tiny_run, tmp_path):
+@pytest.mark.parametrize("which", ["tiny_run", "failed_run"])
+def test_notebook_runs_end_to_end(which, request, tmp_path):
+    run = request.getfixturevalue(which)
     nb = nbformat.read(NOTEBOOK, as_version=4)
     first = next(c for c in nb.cells if c.cell_type == "code")
-    first.source = first.source.replace("RUN = None", f"RUN = {str(tiny_run)!r}", 1)
+    first.source = first.source.replace("RUN = None", f"RUN = {str(run)!r}", 1)
     client = NotebookClient(
         nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     )
@@ -207,7 +263,7 @@ def test_notebook_runs_end_to_end(tiny_run, tmp_path):
         for o in c.outputs
         if "image/png" in o.get("data", {})
     ]
-    assert len(images) >= 12
+    assert len(images) >= (12 if which == "tiny_run" else 6)
     errors = [
         o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
     ]

@@ -120,8 +120,8 @@ def _mark_failure(ax, r: Response, y: np.ndarray, color: str) -> None:
         ax.plot(r.t[k], y[k], marker="X", ms=10, color=color, mec="white", zorder=5)
 
 
-def _plot(ax, responses, series, ylabel: str, colors=None) -> None:
-    """Overlay ``series(r) -> y`` of every response on ``ax``."""
+def plot_responses(ax, responses, series, ylabel: str, colors=None) -> None:
+    """Overlay ``series(r) -> y`` of every response on ``ax`` (colours by member unless given)."""
     colors = colors or _colors(responses)
     for r, color, ls in zip(responses, colors, _styles(responses), strict=True):
         y = series(r)
@@ -324,42 +324,109 @@ def front_pairs(run: Run) -> Figure:
 
 
 def convergence(run: Run) -> Figure:
-    """Hypervolume and feasible count per generation.
+    """Hypervolume, feasible count and the least constraint violation per generation.
 
     The hypervolume is that of each generation's feasible non-dominated set in
     log10 objective space, against one reference for the whole run
-    (:func:`~smctune.analysis.runs.run_reference`).
+    (:func:`~smctune.analysis.runs.run_reference`); a run that never found a
+    feasible design has none, and says so.  The bottom panel is the smallest
+    total constraint violation cv of each generation (0 once a design is
+    feasible; cv < 1 means some candidate survived every scenario), the
+    progress of a search before its first feasible design.
     """
     h = hypervolume_history(run)
     ref = h.attrs["reference"]
-    fig = new_figure(9, 6.5)
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    ax1.plot(h["generation"], h["hypervolume"], color="tab:blue", marker="." if len(h) < 80 else "")
+    fig = new_figure(9, 8.5)
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+    marker = "." if len(h) < 80 else ""
+    if ref is not None:
+        ax1.plot(h["generation"], h["hypervolume"], color="tab:blue", marker=marker)
+        ref_text = ", ".join(
+            f"{pretty(o.removeprefix('itae_'))} {10**r:.3g}"
+            for o, r in zip(run.objectives, ref, strict=True)
+        )
+        title = (
+            f"hypervolume of the feasible non-dominated set against ITAE reference {ref_text}\n"
+            "(one decade beyond the worst feasible value of the whole run)"
+        )
+    else:
+        ax1.text(0.5, 0.5, "no feasible design in any generation", ha="center", va="center",
+                 transform=ax1.transAxes, fontsize=12, color="tab:red")  # fmt: skip
+        title = "no hypervolume: the search never found a design that meets every constraint"
     ax1.set_ylabel(f"hypervolume (log10 space, {len(run.objectives)}-D)")
-    ref_text = ", ".join(
-        f"{pretty(o.removeprefix('itae_'))} {10**r:.3g}"
-        for o, r in zip(run.objectives, ref, strict=True)
-    )
-    ax1.set_title(
-        f"Convergence — run {run.name}\nhypervolume of the feasible non-dominated set against "
-        f"ITAE reference {ref_text}\n(one decade beyond the worst feasible value of the whole run)",
-        fontsize=10,
-    )
+    ax1.set_title(f"Convergence — run {run.name}\n{title}", fontsize=10)
     ax1.grid(alpha=0.3)
     ax2.plot(h["generation"], h["feasible"], color="tab:green", label="feasible")
     ax2.plot(h["generation"], h["front_size"], color="tab:blue", ls="--", label="first front")
+    ax2.plot(h["generation"], h["survivors"], color="tab:orange", ls=":", label="survived")
     ax2.plot(h["generation"], h["size"], color="grey", lw=0.8, label="population")
     ax2.set_ylim(0, h["size"].max() * 1.05)
     ax2.set_ylabel("individuals")
-    ax2.set_xlabel("generation")
-    ax2.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax2.grid(alpha=0.3)
     _legend(ax2)
+    cv = h["best_cv"].to_numpy(float)
+    positive = cv > 0
+    if positive.any():
+        ax3.semilogy(h["generation"][positive], cv[positive], color="tab:red", marker=marker)
+    feasible = h.loc[h["feasible"] > 0, "generation"]
+    if len(feasible):
+        first = int(feasible.iloc[0])
+        ax3.axvline(first, color="tab:green", ls="--", lw=1.0, label=f"first feasible: gen {first}")
+        _legend(ax3)
+    ax3.axhline(1.0, color="grey", ls=":", lw=0.8)
+    ax3.set_ylabel("least violation cv\n(< 1: survived)")
+    ax3.set_xlabel("generation")
+    ax3.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax3.grid(alpha=0.3, which="both")
+    return fig
+
+
+STATUS_COLORS = {
+    "ok": "tab:green", "angle": "tab:red", "rail": "tab:orange", "diverged": "tab:purple",
+    "singular": "tab:brown", "nonfinite": "tab:pink",
+}  # fmt: skip
+
+
+def statuses(run: Run) -> Figure:
+    """The final population's statuses (worst over its scenarios) and failure times."""
+    pop = run.final_population
+    counts = pop["status"].value_counts()
+    fig = new_figure(11, 4.5)
+    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 2]})
+    names = [n for n in STATUS_COLORS if n in counts] + [
+        n for n in counts.index if n not in STATUS_COLORS
+    ]
+    ax1.bar(names, [int(counts[n]) for n in names],
+            color=[STATUS_COLORS.get(n, "grey") for n in names])  # fmt: skip
+    ax1.set_ylabel("individuals")
+    ax1.set_title(f"Statuses, generation {int(pop['generation'].iloc[0])}", fontsize=10)
+    ax1.grid(alpha=0.3, axis="y")
+    failed = pop[pop["status"] != "ok"]
+    T = run.config.scenario.t_final
+    bins = np.linspace(0, T, 41)
+    if len(failed):
+        groups = [(n, failed.loc[failed["status"] == n, "t_fail"].to_numpy(float))
+                  for n in names if n != "ok"]  # fmt: skip
+        ax2.hist([g for _, g in groups], bins=bins, stacked=True,
+                 color=[STATUS_COLORS.get(n, "grey") for n, _ in groups],
+                 label=[f"{n} ({len(g)})" for n, g in groups])  # fmt: skip
+        _legend(ax2)
+    else:
+        ax2.text(0.5, 0.5, "every individual survived the horizon", ha="center", va="center",
+                 transform=ax2.transAxes)  # fmt: skip
+    ax2.set_xlim(0, T)
+    ax2.set_xlabel("failure time (s; the first scenario to fail)")
+    ax2.set_ylabel("individuals")
+    ax2.set_title("When the failed individuals failed", fontsize=10)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(f"Final population of run {run.name}", fontsize=11)
     return fig
 
 
 def gains_parallel(run: Run, gain_sets=None, color_by: str | None = None) -> Figure:
     """Parallel coordinates of the gains on the front, each axis scaled to its search bounds.
+
+    A variable searched in log10 (an LQR weight) has its axis in log10.
 
     Lines are coloured by objective ``color_by`` (default: the first); knee and
     compromise are drawn thick.  ``gain_sets`` (a gain table, e.g. from
@@ -367,10 +434,15 @@ def gains_parallel(run: Run, gain_sets=None, color_by: str | None = None) -> Fig
     are clipped to the axis ends (and said so in the legend).
     """
     names = run.gain_names
-    lo, hi = (np.asarray(b) for b in run.config.bounds())
+    space = run.config.space()
+    lo, hi = space.search_bounds()
+
+    def scaled(values):  # on each axis 0..1 spans the bound, in log10 where searched so
+        return (space.to_search(values) - lo) / (hi - lo)
+
     front = run.pareto
     color_by = color_by or run.objectives[0]
-    G = (front[names].to_numpy(float) - lo) / (hi - lo)
+    G = scaled(front[names].to_numpy(float))
     values = front[color_by].to_numpy(float)
     norm = (LogNorm if is_log_scale(values) else Normalize)(values.min(), values.max())
     cmap = colormaps["viridis"]
@@ -380,11 +452,11 @@ def gains_parallel(run: Run, gain_sets=None, color_by: str | None = None) -> Fig
     for g, v in zip(G, values, strict=True):
         ax.plot(xs, g, color=cmap(norm(v)), lw=1.0, alpha=0.7)
     for label, rows, color, marker, _ in _member_marks(front):
-        for g in (rows[names].to_numpy(float) - lo) / (hi - lo):
+        for g in scaled(rows[names].to_numpy(float)):
             lw = 3.2 if label.startswith("knee") else 2.4
             ax.plot(xs, g, color=color, lw=lw, label=label, marker=marker, ms=7)
     for name, row in (gain_sets if gain_sets is not None else pd.DataFrame()).iterrows():
-        g = (row[names].to_numpy(float) - lo) / (hi - lo)
+        g = scaled(row[names].to_numpy(float))
         clipped = ((g < 0) | (g > 1)).any()
         ax.plot(
             xs,
@@ -398,9 +470,11 @@ def gains_parallel(run: Run, gain_sets=None, color_by: str | None = None) -> Fig
         )
     for x in xs:
         ax.axvline(x, color="grey", lw=0.8)
-    ax.set_xticks(
-        xs, [f"{pretty(n)}\n[{a:g}, {b:g}]" for n, a, b in zip(names, lo, hi, strict=True)]
-    )
+    ticks = [
+        f"{'log10 ' if g else ''}{pretty(n)}\n[{a:g}, {b:g}]"
+        for n, a, b, g in zip(names, space.lower, space.upper, space.log, strict=True)
+    ]
+    ax.set_xticks(xs, ticks)
     ax.set_ylim(-0.03, 1.03)
     ax.set_yticks([0, 0.25, 0.5, 0.75, 1], ["lower", "", "mid", "", "upper"])
     ax.set_ylabel("position in the search bound")
@@ -434,7 +508,7 @@ def _one_signal(responses: Sequence[Response], signal, ylabel: str, title: str) 
     """One axes of one signal of several responses, against time."""
     fig = new_figure(9, 4.5)
     ax = fig.add_subplot()
-    _plot(ax, responses, signal, ylabel)
+    plot_responses(ax, responses, signal, ylabel)
     ax.set_xlabel("t (s)")
     _legend(ax)
     ax.set_title(_title(title, responses), fontsize=10)
@@ -461,9 +535,9 @@ def state(responses: Sequence[Response], coordinate: str) -> Figure:
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     unit = responses[0].coordinate(coordinate)[2]
     sym = pretty(coordinate)
-    _plot(ax1, responses, lambda r: r.coordinate(coordinate)[0], f"{sym} ({unit})")
+    plot_responses(ax1, responses, lambda r: r.coordinate(coordinate)[0], f"{sym} ({unit})")
     _limit_lines(ax1, responses, coordinate, unit)
-    _plot(ax2, responses, lambda r: r.coordinate(coordinate)[1], f"{sym}' ({unit}/s)")
+    plot_responses(ax2, responses, lambda r: r.coordinate(coordinate)[1], f"{sym}' ({unit}/s)")
     ax2.set_xlabel("t (s)")
     _legend(ax1)
     ax1.set_title(_title(f"State {sym} and {sym}'", responses), fontsize=10)
@@ -505,7 +579,7 @@ def overview(responses: Sequence[Response], title: str = "Responses") -> Figure:
     axes = fig.subplots(rows, 2, sharex=True, squeeze=False)
     flat = axes.ravel()
     for ax, (label, series, unit, coord) in zip(flat, panels, strict=False):
-        _plot(ax, responses, series, label)
+        plot_responses(ax, responses, series, label)
         if coord is not None:
             _limit_lines(ax, responses, coord, unit)
     _disturbance(flat[len(panels)], responses)
@@ -568,7 +642,7 @@ def side_by_side(responses: Sequence[Response], title: str = "Gain sets side by 
     for j, (r, color) in enumerate(zip(responses, colors, strict=True)):
         for i, (label, series, unit, coord) in enumerate(panels):
             ax = axes[i, j]
-            _plot(ax, [r], series, label if j == 0 else "", colors=[color])
+            plot_responses(ax, [r], series, label if j == 0 else "", colors=[color])
             if coord is not None:
                 _limit_lines(ax, [r], coord, unit)
             if r.failed:

@@ -31,7 +31,8 @@ DEFAULT_GAIN_SET = "paper_table2"
 FRONT_ROWS = 12  # at most this many rows of the front in report.md
 
 
-def _save(fig, path: Path, written: list[Path]) -> None:
+def save_png(fig, path: Path, written: list[Path]) -> None:
+    """Write ``fig`` as a PNG atomically and add the path to ``written``."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     write_bytes(path, buf.getvalue())
@@ -97,6 +98,7 @@ def _header(run: Run) -> str:
     cfg = run.config
     sc, c, a = cfg.scenario, cfg.constraints, cfg.algorithm
     m = run.manifest
+    unit = run.plant.input.unit
     scen = f"{sc.count} scenario{'s' if sc.count > 1 else ''}"
     return "\n".join(
         [
@@ -108,8 +110,8 @@ def _header(run: Run) -> str:
             f"Search: {m.get('generations_done', '?')} of {m.get('generations_target', '?')} "
             f"generations of {a.population} (`{a.variant}`, seed {a.seed}), run status "
             f"`{m.get('status', '?')}`. Objectives {', '.join(f'`{o}`' for o in run.objectives)} "
-            f"({cfg.objectives.aggregate} over scenarios); constraints itau ≤ {c.itau_max:g} N·s², "
-            f"umax ≤ {c.umax_max:g} N"
+            f"({cfg.objectives.aggregate} over scenarios); constraints itau ≤ {c.itau_max:g} "
+            f"{unit}·s², umax ≤ {c.umax_max:g} {unit}"
             + (f", final error ≤ {c.final_error_max:g}" if c.final_error_max else "")
             + ".",
         ]
@@ -149,10 +151,11 @@ def describe_ok(gs: Response, first: Response) -> str:
 FIGURE_TEXT = {
     "front_3d": "the Pareto front in 3D, with the final population; knee and compromise marked",
     "front_pairs": "pairwise projections of the front and the final population",
-    "convergence": "hypervolume (one reference for the whole run) and feasible count per "
-    "generation",
+    "convergence": "hypervolume (one reference for the whole run), feasible count and the "
+    "least constraint violation per generation",
+    "statuses": "the final population's statuses and when its failed individuals failed",
     "gains_parallel": "gains of every Pareto member, each axis spanning its search bound",
-    "sliding_surface": "s(t) of the chosen members (paper Fig. 3)",
+    "sliding_surface": "the sliding variable s(t) of the chosen members (paper Fig. 3)",
     "adaptive_parameter": "v̂(t) (paper Fig. 4)",
     "control": "u(t) (paper Fig. 8)",
     "nominal_vs_disturbed": "the first member with the run's disturbance and without any",
@@ -203,7 +206,7 @@ def write_markdown(
         f"Re-simulated ({run.config.execution.engine} engine, scenario {tuned[0].scenario}): "
         f"`{tuned[0].name}` also "
         "without disturbance. zero_dyn_max_re (1/s) is the largest real part of the linearised "
-        "loop on s = 0 (> 0: unstable).",
+        "closed loop's remaining dynamics (on s = 0 for a sliding-mode law; > 0: unstable).",
         "",
         md_table(_metrics_table(tuned + nominal, objectives), "member"),
         "",
@@ -213,7 +216,7 @@ def write_markdown(
         worst = max(float(r.metrics["zero_dyn_max_re"]) for r in unstable)
         out += [
             f"{', '.join(f'`{r.name}`' for r in unstable)}: zero_dyn_max_re > 0 (up to "
-            f"{worst:.3g} 1/s), so near upright the motion on s = 0 drifts away slowly; "
+            f"{worst:.3g} 1/s), so near the equilibrium their linearised loop drifts away slowly; "
             f"over T = {run.config.scenario.t_final:g} s they survive, but a longer horizon may "
             "not (compare settling_time and final_error).",
             "",
@@ -253,6 +256,139 @@ def _status_lines(run: Run, responses: list[Response]) -> list[str]:
     return lines
 
 
+def _response_figures(run: Run, responses: list[Response], out: Path, files: list[Path]) -> None:
+    """The paper's Figs. 3-8 for ``responses``: s and v̂ where the law has them, states, u."""
+    series = responses[0].series
+    if "s" in series:
+        save_png(fg.sliding_surface(responses), out / "sliding_surface.png", files)
+    if "vhat" in series:
+        save_png(fg.adaptive_parameter(responses), out / "adaptive_parameter.png", files)
+    for c in run.plant.coordinate_names:
+        save_png(fg.state(responses, c), out / f"state_{c}.png", files)
+    save_png(fg.control(responses), out / "control.png", files)
+
+
+def _clear(out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for old in [*out.glob("*.png"), out / "report.md"]:
+        old.unlink(missing_ok=True)
+
+
+# What to try when a constraint binds: the config keys that relax it, or the search's.
+ADVICE = {
+    "g_stability": "no candidate survived every scenario: use `algorithm.sampling = "
+    '"linearised"` (seeds the population with stabilising linear designs), more '
+    "generations, or check `scenario.x0` and `scenario.limits`",
+    "g_itau": "the effort bound binds: raise `constraints.itau_max`, or search longer",
+    "g_umax": "the peak-input bound binds: raise `constraints.umax_max`, or search longer",
+    "g_final": "the state is not inside `constraints.final_error_max` at T: search longer, or "
+    "raise the bound",
+    "g_settle": "the state strays outside `scenario.settle_band` after "
+    "`constraints.settling_time_max`: search longer (`algorithm.generations`), give a longer "
+    "horizon (`scenario.t_final`), or widen the band or the deadline",
+    "g_zero": "the linearised closed loop is not stable with `constraints.zero_dynamics_margin`: "
+    'lower the margin, or use `algorithm.sampling = "linearised"`',
+}
+CONSTRAINT_TEXT = {
+    "g_stability": "survive every scenario",
+    "g_itau": "itau ≤ itau_max",
+    "g_umax": "umax ≤ umax_max",
+    "g_final": "final_error ≤ final_error_max",
+    "g_settle": "settled in the band after the deadline",
+    "g_zero": "zero_dyn_max_re ≤ −margin",
+}
+
+
+def binding_constraints(run: Run) -> pd.DataFrame:
+    """Per constraint of the final population: how many violate it, and the least violation.
+
+    Index: the constraint columns (``g_itau`` ...); columns ``violated`` (count
+    of individuals with g > 0), ``survivors violating`` (among those that
+    survived every scenario) and ``least-violating member`` (its g).  Sorted
+    with the constraint that binds the least-violating member first.
+    """
+    pop = run.final_population
+    g_cols = [c for c in pop.columns if c.startswith("g_")]
+    best = run.least_violating(1).iloc[0]
+    ok = pop["status"] == "ok"
+    rows = {
+        c: {
+            "meaning": CONSTRAINT_TEXT.get(c, c),
+            "violated": int((pop[c] > 0).sum()),
+            "survivors violating": int(((pop[c] > 0) & ok).sum()),
+            "least-violating member": float(best[c]),
+        }
+        for c in g_cols
+    }
+    frame = pd.DataFrame(rows).T
+    return frame.sort_values("least-violating member", ascending=False, kind="stable")
+
+
+def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], files) -> str:
+    """The text of report.md for a run that found no feasible design."""
+    a = run.config.algorithm
+    done = int(run.manifest.get("generations_done", 0))
+    h = hypervolume_history(run)
+    binding = binding_constraints(run)
+    worst = str(binding.index[0])
+    pop = run.final_population
+    out = [_header(run), ""]
+    out += [
+        "## No design met the constraints",
+        "",
+        f"In {done + 1} generations of {a.population} (generations 0..{done}), no candidate "
+        f"met every constraint: the Pareto set is empty. The final population has "
+        f"{int((pop['status'] == 'ok').sum())} of {len(pop)} individuals surviving every "
+        f"scenario; its least total violation is cv = {float(pop['cv'].min()):.4g} "
+        f"(generation 0: {float(h['best_cv'].iloc[0]):.4g}; cv < 1 means it survived).",
+        "",
+        f"**What binds:** `{worst}` ({CONSTRAINT_TEXT.get(worst, worst)}), the largest "
+        "violation of the least-violating member. Per constraint, in the final population:",
+        "",
+        md_table(binding, "constraint"),
+        "",
+        f"**What to try next:** {ADVICE.get(worst, 'search longer')}. This run searched "
+        f"{done} generations of {a.population}; `configs/quick.toml` searches 100 of 100 and "
+        "finds feasible designs on the DIPC.",
+        "",
+        "## The least-violating members, re-simulated",
+        "",
+        "Gains:",
+        "",
+    ]
+    gains = members[run.gain_names].copy()
+    gains.insert(0, "row", members["row"])
+    out += [md_table(gains, "member"), ""]
+    out += [
+        f"Re-simulated ({run.config.execution.engine} engine, scenario {tuned[0].scenario}). "
+        "zero_dyn_max_re (1/s): the largest real part of the linearised closed loop's "
+        "remaining dynamics (> 0: unstable).",
+        "",
+        md_table(_metrics_table(tuned, run.objectives), "member"),
+        "",
+    ]
+    out += _status_lines(run, tuned)
+    out += ["", "## Figures", ""]
+    for f in files:
+        out.append(f"- [{f.name}]({f.name}): {_figure_text(f.stem)}")
+    return "\n".join(out) + "\n"
+
+
+def make_failed_report(run: Run, scenario: int = 0, out: Path | None = None) -> list[Path]:
+    """The report of a run without a feasible design: what came closest, and why not."""
+    members = run.least_violating()
+    tuned = simulate(run, members[run.gain_names], scenario=scenario)
+    out = out or run.path / "report"
+    _clear(out)
+    files: list[Path] = []
+    save_png(fg.convergence(run), out / "convergence.png", files)
+    save_png(fg.statuses(run), out / "statuses.png", files)
+    _response_figures(run, tuned, out, files)
+    md = out / "report.md"
+    write_text(md, failed_markdown(run, members, tuned, files))
+    return [*files, md]
+
+
 def make_report(
     run: Run,
     picks: list[str],
@@ -260,10 +396,16 @@ def make_report(
     scenario: int = 0,
     out: Path | None = None,
 ) -> list[Path]:
-    """Write the figures and report.md of ``run``; returns the files written."""
+    """Write the figures and report.md of ``run``; returns the files written.
+
+    A run that found no feasible design gets :func:`make_failed_report`
+    (``picks`` and ``gain_set`` do not apply).
+    """
+    if not run.has_front:
+        return make_failed_report(run, scenario, out)
     members = run.members(picks)
     names = run.gain_names
-    if gain_set is None and DEFAULT_GAIN_SET in run.config.gain_sets:
+    if gain_set is None and DEFAULT_GAIN_SET in run.config.family_gain_sets():
         gain_set = DEFAULT_GAIN_SET
     gs_table = run.gain_set(gain_set) if gain_set else None
     table = members[names]
@@ -275,28 +417,23 @@ def make_report(
     nominal = simulate(run, members[names].iloc[:1], overrides=NOMINAL, scenario=scenario)
 
     out = out or run.path / "report"
-    out.mkdir(parents=True, exist_ok=True)
-    for old in [*out.glob("*.png"), out / "report.md"]:
-        old.unlink(missing_ok=True)
+    _clear(out)
     files: list[Path] = []
     if len(run.objectives) == 3:
-        _save(fg.front_3d(run), out / "front_3d.png", files)
+        save_png(fg.front_3d(run), out / "front_3d.png", files)
     if len(run.objectives) >= 2:
-        _save(fg.front_pairs(run), out / "front_pairs.png", files)
-    _save(fg.convergence(run), out / "convergence.png", files)
-    _save(fg.gains_parallel(run, gain_sets=gs_table), out / "gains_parallel.png", files)
-    _save(fg.sliding_surface(tuned), out / "sliding_surface.png", files)
-    _save(fg.adaptive_parameter(tuned), out / "adaptive_parameter.png", files)
-    for c in run.plant.coordinate_names:
-        _save(fg.state(tuned, c), out / f"state_{c}.png", files)
-    _save(fg.control(tuned), out / "control.png", files)
-    _save(
+        save_png(fg.front_pairs(run), out / "front_pairs.png", files)
+    save_png(fg.convergence(run), out / "convergence.png", files)
+    save_png(fg.statuses(run), out / "statuses.png", files)
+    save_png(fg.gains_parallel(run, gain_sets=gs_table), out / "gains_parallel.png", files)
+    _response_figures(run, tuned, out, files)
+    save_png(
         fg.overview([tuned[0], nominal[0]], title="With and without disturbance"),
         out / "nominal_vs_disturbed.png",
         files,
     )
     if gs is not None:
-        _save(
+        save_png(
             fg.side_by_side([tuned[0], gs], title=f"Tuned vs gain set {gs.name}"),
             out / f"gain_set_{gs.name}.png",
             files,

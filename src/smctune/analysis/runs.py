@@ -78,7 +78,8 @@ class Run:
         The resolved config the run used (config.json).
     pareto : DataFrame
         The feasible non-dominated set of the last generation (pareto.parquet),
-        with boolean ``knee`` and ``compromise`` columns; never empty.
+        with boolean ``knee`` and ``compromise`` columns; empty when the search
+        found no feasible design (see :attr:`has_front`).
     """
 
     def __init__(self, path: str | Path):
@@ -89,8 +90,6 @@ class Run:
         if not rd.pareto_path.exists():
             raise UserError(f"{self.path}: no Pareto set yet (no pareto.parquet; resume the run)")
         self.pareto = pd.read_parquet(rd.pareto_path)
-        if self.pareto.empty:
-            raise UserError(f"{self.path}: the Pareto set is empty (no feasible candidate)")
         self._rundir = rd
 
     def __repr__(self) -> str:
@@ -99,6 +98,11 @@ class Run:
             f"Run({str(self.path)!r}: plant {self.config.plant.name}, {gen} generations, "
             f"{len(self.pareto)} Pareto members)"
         )
+
+    @property
+    def has_front(self) -> bool:
+        """True when the search found at least one feasible design."""
+        return not self.pareto.empty
 
     # -- names ------------------------------------------------------------------
     @property
@@ -191,13 +195,26 @@ class Run:
         out.insert(0, "row", list(rows))
         return out
 
+    def least_violating(self, count: int = 3) -> pd.DataFrame:
+        """The ``count`` final-population members of least constraint violation ``cv``.
+
+        For a run without a feasible design: what came closest.  Rows are
+        indexed ``least-violating 1..count`` (distinct gains, in order of cv),
+        with a ``row`` column giving the individual's index in its generation.
+        """
+        pop = self.final_population.sort_values(["cv", "individual"], kind="stable")
+        pop = pop.drop_duplicates(subset=self.gain_names).head(count).copy()
+        pop.insert(0, "row", pop["individual"].to_numpy())
+        pop.index = [f"least-violating {k + 1}" for k in range(len(pop))]
+        return pop
+
     def gain_set(self, name: str) -> pd.DataFrame:
         """One-row gain table of the config's named gain set (e.g. ``paper_table2``)."""
         return from_gain_set(self.config, name, self.gain_names)
 
     def gain_sets(self, names: Sequence[str] | None = None) -> pd.DataFrame:
         """Gain table of several named gain sets (default: all of the config's; may be empty)."""
-        names = list(self.config.gain_sets) if names is None else list(names)
+        names = list(self.config.family_gain_sets()) if names is None else list(names)
         frames = [self.gain_set(name) for name in names]
         return pd.concat(frames) if frames else pd.DataFrame(columns=self.gain_names)
 
@@ -229,7 +246,7 @@ def load_run(path: str | Path | None = None, root: str | Path | None = None) -> 
 # -- hypervolume -----------------------------------------------------------------
 
 
-def run_reference(run: Run) -> np.ndarray:
+def run_reference(run: Run) -> np.ndarray | None:
     """Hypervolume reference (log10 objective space) from every feasible individual of the run.
 
     It is :func:`smctune.tuning.front.reference_point` of the feasible objective
@@ -237,20 +254,23 @@ def run_reference(run: Run) -> np.ndarray:
     value seen in the whole run.  With one reference for all generations the
     hypervolumes of different generations are comparable.  (The search's own
     log uses the first feasible generation as reference, so its numbers differ.)
+    None when no generation holds a feasible individual.
     """
     h = run.history
     F = h.loc[h["feasible"], run.objectives].to_numpy(dtype=float)
-    if not len(F):
-        F = run.pareto[run.objectives].to_numpy(dtype=float)
-    return reference_point(F)
+    return reference_point(F) if len(F) else None
 
 
 def hypervolume_history(run: Run) -> pd.DataFrame:
-    """Per generation: population size, feasible count, first-front size and hypervolume.
+    """Per generation: sizes, feasible count, hypervolume and the least constraint violation.
 
+    Columns ``generation``, ``size``, ``survivors`` (status ``ok`` in every
+    scenario), ``feasible``, ``front_size``, ``hypervolume`` and ``best_cv``
+    (the smallest total constraint violation; 0 once a design is feasible).
     The hypervolume is that of the feasible non-dominated set in log10
-    objective space against :func:`run_reference`; the frame's
-    ``attrs["reference"]`` holds that reference (log10 values).
+    objective space against :func:`run_reference` (0 without a feasible
+    individual); the frame's ``attrs["reference"]`` holds that reference
+    (log10 values, None when the run never had a feasible individual).
     """
     ref = run_reference(run)
     rows = []
@@ -261,9 +281,11 @@ def hypervolume_history(run: Run) -> pd.DataFrame:
             {
                 "generation": int(gen),
                 "size": len(g),
+                "survivors": int((g["status"] == "ok").sum()),
                 "feasible": int(g["feasible"].sum()),
                 "front_size": len(front),
                 "hypervolume": hypervolume(front, ref) if len(front) else 0.0,
+                "best_cv": float(g["cv"].min()),
             }
         )
     out = pd.DataFrame(rows)

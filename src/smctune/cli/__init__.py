@@ -1,8 +1,9 @@
 """The ``tune`` command line.
 
 ``tune --config FILE`` runs a search; ``tune --resume RUN`` continues one;
-``tune simulate``, ``tune report``, ``tune bench`` and ``tune plants`` are
-subcommands.  Bad input ends with a one-line message and the exit codes of
+``tune simulate``, ``report``, ``bench``, ``plants``, ``controllers`` and
+``compare`` are subcommands (module ``smctune.cli.<name>``, function
+``main``).  Bad input ends with a one-line message and the exit codes of
 :mod:`smctune.errors`.  The work is done by the library; this package only
 parses arguments and prints.
 """
@@ -14,7 +15,7 @@ import sys
 
 from smctune.errors import UserError
 
-SUBCOMMANDS = ("simulate", "report", "bench", "plants")
+SUBCOMMANDS = ("simulate", "report", "bench", "plants", "controllers", "compare")
 
 
 class Parser(argparse.ArgumentParser):
@@ -45,40 +46,14 @@ def _search_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _simulate_parser() -> argparse.ArgumentParser:
-    p = Parser(prog="tune simulate", description="Simulate gain sets under a config's scenarios.")
-    p.add_argument("--config", help="TOML config")
-    p.add_argument("--run", metavar="RUN_DIR", help="take config and gains from a run")
-    p.add_argument("--pick", default="knee", help="with --run: knee, compromise or a row INDEX")
-    which = p.add_mutually_exclusive_group()
-    which.add_argument("--gain-set", help="a named gain set of the config")
-    which.add_argument("--gains", help="a .csv or .parquet file with one gain vector per row")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--out", help="write per-candidate metrics to this parquet file")
-    p.add_argument("--trajectory", help="write full trajectories to this parquet file")
-    return p
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``tune`` console script."""
+    import importlib
+
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv and argv[0] == "simulate":
-            from smctune.cli.simulate import run_simulate
-
-            return run_simulate(_simulate_parser().parse_args(argv[1:]))
-        if argv and argv[0] == "report":
-            from smctune.cli.report import main as report_main
-
-            return report_main(argv[1:])
-        if argv and argv[0] == "bench":
-            from smctune.cli.bench import main as bench_main
-
-            return bench_main(argv[1:])
-        if argv and argv[0] == "plants":
-            from smctune.cli.plants import main as plants_main
-
-            return plants_main(argv[1:])
+        if argv and argv[0] in SUBCOMMANDS:
+            return importlib.import_module(f"smctune.cli.{argv[0]}").main(argv[1:])
         from smctune.cli.search import run_search
 
         return run_search(_search_parser().parse_args(argv))

@@ -2,15 +2,38 @@
 
 from __future__ import annotations
 
+import argparse
+
 import pandas as pd
 
 from smctune import config as config_mod
 from smctune import evaluation, gains
 from smctune import status as st
 from smctune.archive.rundir import RunDir
+from smctune.cli import Parser
 from smctune.errors import UserError
 from smctune.io import write_parquet
 from smctune.tuning.front import pick_row
+
+
+def parser() -> argparse.ArgumentParser:
+    """The ``tune simulate`` argument parser."""
+    p = Parser(prog="tune simulate", description="Simulate gain sets under a config's scenarios.")
+    p.add_argument("--config", help="TOML config")
+    p.add_argument("--run", metavar="RUN_DIR", help="take config and gains from a run")
+    p.add_argument("--pick", default="knee", help="with --run: knee, compromise or a row INDEX")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--gain-set", help="a named gain set of the config")
+    which.add_argument("--gains", help="a .csv or .parquet file with one gain vector per row")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", help="write per-candidate metrics to this parquet file")
+    p.add_argument("--trajectory", help="write full trajectories to this parquet file")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    """Simulate the gains named on the command line."""
+    return run_simulate(parser().parse_args(argv))
 
 
 def _candidates(args, cfg, names) -> pd.DataFrame:

@@ -1,0 +1,347 @@
+"""Runs of several control families side by side (``tune compare RUN_A RUN_B ...``).
+
+A comparison is fair only when every run faced the same scenarios, so
+:func:`check_comparable` refuses runs whose plant, initial state, horizon,
+step, disturbance or scenario set differ, and runs with different
+objectives.  It then puts each run's Pareto front against one hypervolume
+reference (one decade beyond the worst feasible member of all the fronts, in
+log10 objective space), re-simulates each front's knee and compromise with the
+run's disturbance and without any, and tabulates the metrics that judge the
+paper's claims: effort (itau, umax, energy_u), speed (settling_time, ITAE),
+chattering (chatter_u, udot_max) and what is left at T (final_error).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from smctune.analysis.runs import NOMINAL, Response, Run, describe_condition, simulate
+from smctune.errors import UserError
+from smctune.tuning.front import hypervolume, non_dominated, reference_point
+
+# What must be equal for runs to be compared: the sections of the scenarios.
+SCENARIO_SECTIONS = ("plant", "scenario")
+CLAIM_METRICS = (
+    "status",
+    "itau",
+    "umax",
+    "energy_u",
+    "settling_time",
+    "final_error",
+    "chatter_u",
+    "udot_max",
+    "tv_u",
+)
+
+
+def _flat(prefix: str, value) -> dict:
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            out |= _flat(f"{prefix}.{k}", v)
+        return out
+    return {prefix: value}
+
+
+def scenario_keys(run: Run) -> dict:
+    """The run's plant and scenario settings, flattened to dotted keys."""
+    cfg = run.config
+    out = {}
+    for section in SCENARIO_SECTIONS:
+        out |= _flat(section, json.loads(getattr(cfg, section).model_dump_json()))
+    return out
+
+
+def check_comparable(runs: Sequence[Run]) -> None:
+    """Raise a one-line UserError unless all runs share scenarios and objectives."""
+    if len(runs) < 2:
+        raise UserError("tune compare: give at least two runs")
+    names = [r.name for r in runs]
+    if len(set(names)) < len(names):
+        raise UserError(f"tune compare: a run is given twice ({names})")
+    first = scenario_keys(runs[0])
+    for run in runs[1:]:
+        other = scenario_keys(run)
+        for key in sorted(set(first) | set(other)):
+            if first.get(key) != other.get(key):
+                raise UserError(
+                    f"tune compare: runs {runs[0].name} and {run.name} differ in {key} "
+                    f"({first.get(key)!r} vs {other.get(key)!r}); a comparison needs the "
+                    "same scenarios"
+                )
+        if run.objectives != runs[0].objectives:
+            raise UserError(
+                f"tune compare: runs {runs[0].name} and {run.name} have different objectives "
+                f"({runs[0].objectives} vs {run.objectives})"
+            )
+
+
+def common_reference(runs: Sequence[Run]) -> np.ndarray | None:
+    """One hypervolume reference (log10) for every front; None when no run has a front."""
+    fronts = [r.pareto[r.objectives].to_numpy(float) for r in runs if len(r.pareto)]
+    if not fronts:
+        return None
+    return reference_point(np.vstack(fronts))
+
+
+def family(run: Run) -> str:
+    """The run's controller, with its options when it has any (``asmc``, ``smc(phi=0.05)``)."""
+    c = run.config.controller
+    opts = c.options()
+    return c.name + (f"({', '.join(f'{k}={v}' for k, v in opts.items())})" if opts else "")
+
+
+def summary_table(runs: Sequence[Run], ref: np.ndarray | None) -> pd.DataFrame:
+    """One row per run: family, budget, seed, front size and hypervolume."""
+    rows = {}
+    for run in runs:
+        a = run.config.algorithm
+        F = run.pareto[run.objectives].to_numpy(float)
+        rows[run.name] = {
+            "controller": family(run),
+            "population": a.population,
+            "generations": int(run.manifest.get("generations_done", 0)),
+            "seed": a.seed,
+            "pareto members": len(F),
+            "hypervolume": hypervolume(F[non_dominated(F)], ref) if len(F) else 0.0,
+        }
+    return pd.DataFrame(rows).T
+
+
+@dataclass
+class Picked:
+    """The re-simulated members of one run: disturbed (the run's scenario) and nominal.
+
+    ``index`` is the place of the run's family among the compared families (its
+    colour in the figures); ``label`` names the run in the figures (its family,
+    with its search seed when several runs share the family).
+    """
+
+    run: Run
+    index: int
+    label: str
+    disturbed: list[Response]
+    nominal: list[Response]
+
+
+def family_index(runs: Sequence[Run]) -> dict[str, int]:
+    """Run name -> place of its family among the runs' families, in order of appearance."""
+    families = list(dict.fromkeys(family(r) for r in runs))
+    return {r.name: families.index(family(r)) for r in runs}
+
+
+def run_label(run: Run, runs: Sequence[Run]) -> str:
+    """``asmc``, or ``asmc s2`` (its search seed) when several runs share the family."""
+    same = [r for r in runs if family(r) == family(run)]
+    return family(run) + (f" s{run.config.algorithm.seed}" if len(same) > 1 else "")
+
+
+def resimulate(runs: Sequence[Run], picks=("knee", "compromise")) -> list[Picked]:
+    """Knee and compromise of every run with a front, each named ``<run>: <pick>``."""
+    out = []
+    index = family_index(runs)
+    for run in runs:
+        if not run.has_front:
+            continue
+        members = run.members(picks)
+        table = members[run.gain_names].copy()
+        table.index = [f"{run.name}: {name}" for name in table.index]
+        disturbed = simulate(run, table)
+        nominal = simulate(run, table, overrides=NOMINAL)
+        out.append(Picked(run, index[run.name], run_label(run, runs), disturbed, nominal))
+    return out
+
+
+def claims_table(picked: Sequence[Picked], objectives: Sequence[str]) -> pd.DataFrame:
+    """Rows ``<run>: <pick>, <condition>``; columns the objectives and :data:`CLAIM_METRICS`."""
+    rows = {}
+    for p in picked:
+        for r in [*p.disturbed, *p.nominal]:
+            m = r.metrics
+            rows[f"{r.name}, {r.condition}"] = {c: m[c] for c in (*objectives, *CLAIM_METRICS)}
+    return pd.DataFrame(rows).T
+
+
+SEED_METRICS = ("itau", "umax", "energy_u", "settling_time", "chatter_u")
+
+
+def _spread(values: Sequence[float]) -> str:
+    """``median [min, max]`` of finite values (4 significant digits); ``-`` when none."""
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    if not len(v):
+        return "-"
+    if len(v) == 1:
+        return f"{v[0]:.4g}"
+    return f"{np.median(v):.4g} [{v.min():.4g}, {v.max():.4g}]"
+
+
+def seeds_table(
+    runs: Sequence[Run], summary: pd.DataFrame, picked: Sequence[Picked], pick: str = "knee"
+) -> pd.DataFrame | None:
+    """One row per family that has several runs: how its runs spread over search seeds.
+
+    Columns: the seeds, how many runs found a feasible design, the hypervolume
+    (against the common reference) and the disturbed ``pick``'s
+    :data:`SEED_METRICS`, each as ``median [min, max]`` over the runs with a
+    front.  None when no family has more than one run.
+    """
+    by_family: dict[str, list[Run]] = {}
+    for run in runs:
+        by_family.setdefault(family(run), []).append(run)
+    if all(len(group) < 2 for group in by_family.values()):
+        return None
+    chosen = {p.run.name: picked_response(p.disturbed, pick) for p in picked}
+    rows = {}
+    for name, group in by_family.items():
+        with_front = [r for r in group if r.has_front]
+        row = {
+            "seeds": ", ".join(str(r.config.algorithm.seed) for r in group),
+            "feasible runs": f"{len(with_front)} of {len(group)}",
+            "hypervolume": _spread([float(summary.loc[r.name, "hypervolume"]) for r in group]),
+        }
+        for metric in SEED_METRICS:
+            row[f"{pick} {metric}"] = _spread(
+                [float(chosen[r.name].metrics[metric]) for r in with_front]
+            )
+        rows[name] = row
+    return pd.DataFrame(rows).T
+
+
+def picked_response(responses: Sequence[Response], pick: str) -> Response:
+    """The response of ``pick`` among ``<run>: <picks>`` names (e.g. ``knee = compromise``)."""
+    return next(r for r in responses if pick in r.name.split(": ", 1)[1].split(" = "))
+
+
+def infeasible_lines(runs: Sequence[Run]) -> list[str]:
+    """What the runs without a front came closest to (their least-violating member)."""
+    lines = []
+    for run in runs:
+        if run.has_front:
+            continue
+        pop = run.final_population
+        best = pop.loc[pop["cv"].idxmin()]
+        g = [c for c in pop.columns if c.startswith("g_")]
+        worst = max(g, key=lambda c: float(best[c]))
+        lines.append(
+            f"- `{run.name}` ({family(run)}): no feasible design in "
+            f"{int(run.manifest.get('generations_done', 0))} generations; its least-violating "
+            f"member (status `{best['status']}`) misses most on `{worst}` = "
+            f"{float(best[worst]):.4g} (itau {float(best['itau']):.4g}, umax "
+            f"{float(best['umax']):.4g}, late_peak {float(best['late_peak']):.4g})."
+        )
+    return lines
+
+
+def constraint_lines(runs: Sequence[Run]) -> list[str]:
+    """A note when the runs' constraints or budgets differ (the comparison is then uneven)."""
+    lines = []
+    cons = {r.name: r.config.constraints.model_dump_json() for r in runs}
+    if len(set(cons.values())) > 1:
+        lines.append("**The runs' constraints differ**; their fronts answer different questions.")
+    budget = {(r.config.algorithm.population, r.config.algorithm.generations) for r in runs}
+    if len(budget) > 1:
+        lines.append("**The runs' budgets differ** (population, generations).")
+    return lines
+
+
+def describe_runs(runs: Sequence[Run]) -> str:
+    """The shared scenario in one sentence."""
+    cfg = runs[0].config
+    sc = cfg.scenario
+    return (
+        f"Plant `{cfg.plant.name}`, x0 = [{', '.join(f'{v:.4g}' for v in sc.x0)}], "
+        f"T = {sc.t_final:g} s, dt = {sc.dt:g} s, {describe_condition(cfg)}, "
+        f"{sc.count} scenario{'s' if sc.count > 1 else ''}; objectives "
+        f"{', '.join(f'`{o}`' for o in runs[0].objectives)}."
+    )
+
+
+def write_comparison(runs: Sequence[Run], out: Path) -> list[Path]:
+    """Check, re-simulate and write ``compare.md`` and its figures into ``out``.
+
+    Returns the files written.
+    """
+    from smctune.analysis import compare_figures as cf
+    from smctune.analysis.report import md_table, save_png
+    from smctune.io import write_text
+
+    check_comparable(runs)
+    ref = common_reference(runs)
+    summary = summary_table(runs, ref)
+    picked = resimulate(runs)
+    out.mkdir(parents=True, exist_ok=True)
+    for old in [*out.glob("*.png"), out / "compare.md"]:
+        old.unlink(missing_ok=True)
+    files: list[Path] = []
+    hv = summary["hypervolume"].astype(float).to_dict()
+    save_png(cf.fronts(runs, hv), out / "fronts.png", files)
+    if picked:
+        missing = [run_label(r, runs) for r in runs if not r.has_front]
+        save_png(cf.claims(picked, "knee", missing), out / "claims_knee.png", files)
+        save_png(cf.claims(picked, "compromise", missing), out / "claims_compromise.png", files)
+        save_png(cf.responses(picked, "knee"), out / "knees_disturbed.png", files)
+        save_png(cf.responses(picked, "knee", nominal=True), out / "knees_nominal.png", files)
+    objectives = runs[0].objectives
+    text = [
+        f"# Comparison of {len(runs)} runs",
+        "",
+        describe_runs(runs),
+        "",
+        *constraint_lines(runs),
+        "",
+        "## Fronts",
+        "",
+        "Hypervolume of each run's Pareto set in log10 objective space, against one reference "
+        "for all: one decade beyond the worst member of all the fronts"
+        + (f" ({', '.join(f'{v:.4g}' for v in ref)})." if ref is not None else "."),
+        "",
+        md_table(summary, "run"),
+        "",
+        *infeasible_lines(runs),
+        "",
+    ]
+    seeds = seeds_table(runs, summary, picked)
+    if seeds is not None:
+        text += [
+            "## Over search seeds",
+            "",
+            "Families with several runs (the same scenario, budget and constraints, different "
+            "`algorithm.seed`): hypervolume against the common reference and the disturbed "
+            "knee's metrics, as median [min, max] over the runs that found a feasible design.",
+            "",
+            md_table(seeds, "controller"),
+            "",
+        ]
+    if picked:
+        claims = claims_table(picked, objectives)
+        text += [
+            "## Knee and compromise, re-simulated",
+            "",
+            "Each with the run's disturbance and without any (`no disturbance`). itau in "
+            "N·s² (N·m·s² for a torque), umax and udot_max in the input's unit (per s), "
+            "energy_u in its square times s, settling_time in s, chatter_u: total variation "
+            "of u over the horizon's second half, per second.",
+            "",
+            md_table(claims, "member"),
+            "",
+        ]
+    text += ["## Figures", ""]
+    text += [f"- [{f.name}]({f.name}): {FIGURE_TEXT[f.stem]}" for f in files]
+    md = out / "compare.md"
+    write_text(md, "\n".join(text) + "\n")
+    return [*files, md]
+
+
+FIGURE_TEXT = {
+    "fronts": "the Pareto fronts overlaid, pairwise projections, knees starred",
+    "claims_knee": "claim metrics of each knee, disturbed and nominal",
+    "claims_compromise": "claim metrics of each compromise, disturbed and nominal",
+    "knees_disturbed": "the knees' responses under the disturbance",
+    "knees_nominal": "the knees' responses without disturbance",
+}
