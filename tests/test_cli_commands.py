@@ -39,3 +39,28 @@ def test_bench_quick_writes_every_measurement(tmp_path, capsys):
 def test_bench_refuses_bad_sizes(args, capsys):
     assert main(["bench", *args]) == 2
     assert "must be" in capsys.readouterr().err
+
+
+def _options_of(argv: list[str], capsys) -> set[str]:
+    """The option strings that ``tune ARGV --help`` lists."""
+    import re
+
+    with pytest.raises(SystemExit):
+        main([*argv, "--help"])
+    return set(re.findall(r"(--[a-z][a-z-]*)", capsys.readouterr().out))
+
+
+def test_every_flag_the_docs_mention_exists(capsys):
+    import re
+
+    from conftest import ROOT
+    from smctune import errors
+    from smctune.cli import SUBCOMMANDS
+
+    known = _options_of([], capsys)
+    for sub in SUBCOMMANDS:
+        known |= _options_of([sub], capsys)
+    texts = [errors.__doc__] + [(ROOT / f).read_text() for f in ("README.md", "docs/cli.md")]
+    mentioned = {flag for text in texts for flag in re.findall(r"(--[a-z][a-z-]*)", text)}
+    assert "--config" in known and "--out" in known
+    assert mentioned <= known, sorted(mentioned - known)

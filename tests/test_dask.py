@@ -23,7 +23,7 @@ distributed = pytest.importorskip("distributed")
 
 from smctune import config  # noqa: E402
 from smctune.evaluation import evaluate, make_setup  # noqa: E402
-from smctune.execution.dask import DaskEvaluator, plan_chunks  # noqa: E402
+from smctune.execution.dask import DaskEvaluator, RunSetup, plan_chunks, plugin_name  # noqa: E402
 
 GENERATIONS = 4
 # Shorter horizon, two scenarios (so that chunks can split scenarios too).
@@ -156,6 +156,27 @@ def test_scheduler_address_matches_local_run(tiny, cluster):
     keys = {"address": cluster.address, "chunks": 5}
     tune("--config", cfg, "--run-id", "address", "--quiet", *SMALL, *dask_set(**keys))
     assert archive_bytes(runs / "address") == reference
+
+
+def test_a_stale_plugin_of_the_run_is_replaced_and_removed(tiny, cluster):
+    cfg, runs, reference = tiny
+    run = runs / "stale"
+    name = plugin_name(run)
+    assert name == plugin_name(run) != plugin_name(runs / "other")
+    # What a SIGKILLed start of this run leaves on the scheduler: its plugin (here a wrong setup).
+    wrong = make_setup(config.validate({"scenario": {"t_final": 0.1, "dt": 0.002}}))
+    cluster.client.register_plugin(RunSetup(name, wrong), name=name)
+
+    def names():
+        return cluster.client.run_on_scheduler(
+            lambda dask_scheduler: list(dask_scheduler.worker_plugins)
+        )
+
+    assert name in names()
+    keys = {"address": cluster.address, "chunks": 5}
+    tune("--config", cfg, "--run-id", run.name, "--quiet", *SMALL, *dask_set(**keys))
+    assert archive_bytes(run) == reference
+    assert name not in names()
 
 
 def test_worker_killed_mid_generation_costs_a_retry(tiny, cluster):

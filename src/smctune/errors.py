@@ -3,7 +3,7 @@
 Exit codes (documented in docs/cli.md):
 
 - 0: success (also: resuming a run that is already complete)
-- 1: internal error (a bug: please report it with the traceback from ``--debug``)
+- 1: internal error (a bug: Python prints its traceback; please report it with that)
 - 2: bad input: config, gain file, run directory or command line
 - 3: the run directory is busy (locked by another tune process) or refuses the action
 - 4: the file system refused a write (disk full, read-only)

@@ -247,23 +247,13 @@ def measure_throughput(
     return result
 
 
-class _Silent:
-    def start(self, first, last, objectives):
-        pass
-
-    def update(self, gen, stats):
-        pass
-
-    def close(self):
-        pass
-
-
 def generation_breakdown(cfg, generations: int) -> dict:
     """Per-generation wall time of a short search on ``cfg`` (a Config), split by activity.
 
     The search runs through the library entry point into a temporary archive.
     """
     from smctune import config as config_mod
+    from smctune.tuning.progress import Progress
     from smctune.tuning.run import tune
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -271,7 +261,7 @@ def generation_breakdown(cfg, generations: int) -> dict:
         data["archive"]["root"] = tmp
         cfg = config_mod.validate(data, "bench")
         t0 = time.perf_counter()
-        result = tune(cfg, generations=generations, run_id="bench", progress=_Silent())
+        result = tune(cfg, generations=generations, run_id="bench", progress=Progress(quiet=True))
         wall = time.perf_counter() - t0
     out = result.timings.as_dict()
     out["wall_s_per_gen"] = wall / (generations + 1)

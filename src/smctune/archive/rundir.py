@@ -26,11 +26,13 @@ from importlib import metadata
 from pathlib import Path
 
 from smctune import config as config_mod
-from smctune.errors import UserError
+from smctune.archive.lock import RunLock
+from smctune.errors import RunBusyError, UserError
 from smctune.io import write_bytes, write_text
 
 # 2: the plant zoo and control families (metrics energy_u, chatter_u, udot_max; g_settle).
 FORMAT = 2
+STAGING_MARK = ".smctune-staging"  # in a run directory still being created
 PACKAGES = ("smctune", "numpy", "scipy", "pymoo", "numba", "pandas", "pyarrow", "pydantic")
 
 
@@ -48,6 +50,27 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[name] = "absent"
     return out
+
+
+def remove_stale_staging(root: Path) -> list[Path]:
+    """Remove the staging folders in ``root`` that a killed ``tune`` left; returns them.
+
+    A staging folder is hidden and holds :data:`STAGING_MARK`; one whose lock
+    is held belongs to a run being created right now and stays.
+    """
+    removed = []
+    for folder in root.glob(".*"):
+        if not (folder / STAGING_MARK).is_file():
+            continue
+        try:
+            with RunLock(folder):
+                shutil.rmtree(folder)
+        except RunBusyError:
+            continue
+        except OSError:  # removed meanwhile by another process
+            continue
+        removed.append(folder)
+    return removed
 
 
 class RunDir:
@@ -148,17 +171,28 @@ class RunDir:
         write_text(self.manifest_path, text, durable=False)
 
     def create(self, config_text: str, resolved: dict, manifest: dict) -> None:
-        """Make a new run directory, atomically: it appears whole or not at all."""
+        """Make a new run directory, atomically: it appears whole or not at all.
+
+        It is staged in a hidden sibling folder, locked while it is written;
+        a kill can leave such a folder behind, so the stale ones (unlocked)
+        are removed first.
+        """
         if self.path.exists():
             raise UserError(f"{self.path}: already exists; use --resume {self.path} to continue it")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_staging(self.path.parent)
         staging = RunDir(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
         try:
-            staging.generations.mkdir()
-            write_text(staging.path / "config.toml", config_text)
-            write_text(staging.config_path, json.dumps(resolved, indent=2, sort_keys=True) + "\n")
-            staging.write_manifest(manifest)
-            os.rename(staging.path, self.path)
+            with RunLock(staging.path):
+                (staging.path / STAGING_MARK).touch()
+                staging.generations.mkdir()
+                write_text(staging.path / "config.toml", config_text)
+                write_text(
+                    staging.config_path, json.dumps(resolved, indent=2, sort_keys=True) + "\n"
+                )
+                staging.write_manifest(manifest)
+                (staging.path / STAGING_MARK).unlink()
+                os.rename(staging.path, self.path)
         except BaseException:
             shutil.rmtree(staging.path, ignore_errors=True)
             raise

@@ -56,13 +56,13 @@ class LocalEvaluator:
 
 
 @contextlib.contextmanager
-def make_evaluator(cfg: Config, setup: Setup):
-    """Context manager yielding the evaluator of ``cfg.execution``."""
+def make_evaluator(cfg: Config, setup: Setup, run_path=None):
+    """Context manager yielding the evaluator of ``cfg.execution`` (for the run in ``run_path``)."""
     ex = cfg.execution
     if ex.backend == "dask":
         from smctune.execution.dask import DaskEvaluator
 
-        evaluator = DaskEvaluator(setup, ex)
+        evaluator = DaskEvaluator(setup, ex, run_path)
     else:
         evaluator = LocalEvaluator(setup, ex.threads)
     try:

@@ -24,6 +24,23 @@ def scenario_subset(scenarios: Scenarios, block: slice) -> Scenarios:
     )
 
 
+def short_setup(setup, steps: int):
+    """``setup`` cut to its first scenario and ``steps`` steps (at most its own).
+
+    Same types and shapes but the lengths, so the same compiled code: for a
+    warm-up (compiling or loading the kernel) or a quick timing.
+    """
+    sc = setup.scenarios
+    steps = min(steps, sc.n_steps)
+    short = dataclasses.replace(
+        sc,
+        disturbance=np.ascontiguousarray(sc.disturbance[:1, : 2 * steps + 1]),
+        params=sc.params[:1],
+        n_steps=steps,
+    )
+    return dataclasses.replace(setup, scenarios=short)
+
+
 def merge(pieces: list[tuple[slice, slice, SimResult]], P: int, S: int) -> SimResult:
     """One (P, S) result from (candidate block, scenario block, result) pieces."""
     first = pieces[0][2]

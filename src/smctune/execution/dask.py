@@ -30,18 +30,20 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import dataclasses
+import hashlib
 import logging
 import time
 import uuid
 import warnings
 from contextlib import suppress
+from pathlib import Path
 
 import numpy as np
 
 from smctune.config import ExecutionConfig
 from smctune.errors import BackendLost, UserError
 from smctune.evaluation import Setup, aggregate, simulate
-from smctune.execution.chunks import candidate_blocks, merge, scenario_subset
+from smctune.execution.chunks import candidate_blocks, merge, scenario_subset, short_setup
 
 try:
     import distributed
@@ -109,18 +111,6 @@ def run_chunk(run: str, gains: np.ndarray, scenarios: slice):
     return _simulate_here(part, gains)
 
 
-def tiny_setup(setup: Setup, steps: int = 2) -> Setup:
-    """``setup`` cut to one scenario and ``steps`` steps: same types, so same compiled code."""
-    sc = setup.scenarios
-    short = dataclasses.replace(
-        sc,
-        disturbance=np.ascontiguousarray(sc.disturbance[:1, : 2 * steps + 1]),
-        params=sc.params[:1],
-        n_steps=steps,
-    )
-    return dataclasses.replace(setup, scenarios=short)
-
-
 def warm(setup: Setup) -> None:
     """Simulate one candidate on ``setup``: compiles (or loads) the engine in this process."""
     try:
@@ -144,10 +134,15 @@ class RunSetup(WorkerPlugin):
     async def setup(self, worker):  # noqa: D102
         _SETUPS[self.name] = self.data
         # Off the event loop, so that the worker keeps answering while it compiles.
-        await asyncio.get_running_loop().run_in_executor(None, warm, tiny_setup(self.data))
+        await asyncio.get_running_loop().run_in_executor(None, warm, short_setup(self.data, 2))
 
     def teardown(self, worker):  # noqa: D102
         _SETUPS.pop(self.name, None)
+
+
+def _plugin_names(dask_scheduler) -> list[str]:
+    """(On the scheduler) the names of its worker plugins."""
+    return sorted(dask_scheduler.worker_plugins)
 
 
 # -- client side ---------------------------------------------------------------
@@ -170,21 +165,36 @@ _CANCELLED = (concurrent.futures.CancelledError, asyncio.CancelledError)
 _LOST = (*_CANCELLED, OSError)  # OSError: TimeoutError and CommClosedError among them
 
 
+def plugin_name(run_path=None) -> str:
+    """The worker plugin's name for the run in ``run_path``: the same on every start of it.
+
+    The folder name and a digest of its absolute path, so that two runs of
+    the same name elsewhere never share a plugin; without a run, a random name.
+    """
+    if run_path is None:
+        return f"smctune-run-{uuid.uuid4().hex[:12]}"
+    path = Path(run_path).resolve()
+    return f"smctune-run-{path.name}-{hashlib.sha1(str(path).encode()).hexdigest()[:10]}"
+
+
 class DaskEvaluator:
     """Evaluate generations on a Dask cluster.
 
     With ``ex.address`` set, connects to that scheduler (its workers are the
     cluster's business); otherwise starts a :class:`distributed.LocalCluster`
     of ``ex.workers`` processes of ``ex.threads_per_worker`` threads on the
-    loopback interface, and shuts it down in :meth:`close`.
+    loopback interface, and shuts it down in :meth:`close`.  The worker
+    plugin is named after the run (:func:`plugin_name`); one left on a
+    long-lived scheduler by a killed earlier start of the same run is
+    unregistered before this one registers.
     """
 
-    def __init__(self, setup: Setup, ex: ExecutionConfig):
+    def __init__(self, setup: Setup, ex: ExecutionConfig, run_path=None):
         self.setup = setup
         self.ex = ex
         self.cluster = None
         self.client = None
-        self.name = f"smctune-run-{uuid.uuid4().hex[:12]}"
+        self.name = plugin_name(run_path)
         self._lost = False
         try:
             self._start()
@@ -227,10 +237,16 @@ class DaskEvaluator:
         except _LOST as err:
             raise BackendLost(self._lost_message(err)) from None
         try:
+            if self.name in self.worker_plugins():  # left by a killed start of this run
+                self.client.unregister_worker_plugin(self.name)
             # Returns once every present worker holds the setup and has warmed up.
             self.client.register_plugin(RunSetup(self.name, self.setup), name=self.name)
         except _LOST as err:
             raise BackendLost(self._lost_message(err)) from None
+
+    def worker_plugins(self) -> list[str]:
+        """Names of the worker plugins registered on the scheduler."""
+        return self.client.run_on_scheduler(_plugin_names)
 
     def close(self) -> None:
         """Disconnect; stop the local cluster if this evaluator started one."""

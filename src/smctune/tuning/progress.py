@@ -24,6 +24,11 @@ class Progress:
         self.quiet = quiet
         self.bar = None
 
+    def announce(self, line: str) -> None:
+        """What the run will do, before it starts (one line)."""
+        if not self.quiet:
+            print(line, file=self.stream, flush=True)
+
     def start(self, first: int, last: int, objectives: list[str]) -> None:
         """The run goes from generation ``first`` to ``last``."""
         self.objectives = objectives

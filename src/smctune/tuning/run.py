@@ -23,6 +23,7 @@ from smctune.errors import BackendLost, RunBusyError, UserError
 from smctune.evaluation import make_setup
 from smctune.execution import make_evaluator
 from smctune.tuning.loop import Timings, run_generations
+from smctune.tuning.plan import calibrate, check_memory, start_line
 
 
 @dataclass
@@ -110,7 +111,8 @@ def tune(
     """Run a new search: ``cfg`` is a validated config or the path of a TOML file.
 
     ``progress`` (optional, e.g. :class:`smctune.tuning.progress.Progress`)
-    gets ``start(first, last, objectives)``, ``update(gen, stats)`` after each
+    gets ``announce(line)`` (what will run, with a projected time),
+    ``start(first, last, objectives)``, ``update(gen, stats)`` after each
     committed generation and ``close()`` at the end.
     """
     if isinstance(cfg, str | Path):
@@ -119,6 +121,7 @@ def tune(
         cfg = config_mod.load(cfg, list(overrides))
     else:
         source, text = "<config>", None
+    check_memory(cfg, source)
     run = create_run(
         cfg,
         generations=generations,
@@ -161,6 +164,7 @@ def resume(
 ) -> TuneResult:
     """Continue (or extend to ``generations``) the run in ``path``."""
     run, cfg = open_run(path, execution)
+    check_memory(cfg, str(run.config_path))
     return _advance(run, cfg, generations, progress, resuming=True)
 
 
@@ -181,13 +185,16 @@ def _advance(run: RunDir, cfg, generations, progress, resuming: bool = False) ->
         run.write_manifest(manifest)
         run.log(f"start: target {target} generations, from {done + 1}")
         setup = make_setup(cfg)
+        plan = start_line(cfg, setup, done + 1, target, calibrate(setup))
+        run.log(f"plan: {plan}")
         if progress is not None:
+            progress.announce(plan)
             progress.start(done + 1, target, list(setup.objectives))
         main = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
         timings = Timings()
         try:
-            with make_evaluator(cfg, setup) as evaluator:
+            with make_evaluator(cfg, setup, run.path) as evaluator:
                 stats = run_generations(
                     cfg, setup, run, target, _Committed(run, manifest, progress), evaluator,
                     timings,
