@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 CONFIG ?= configs/quick.toml
 
-.PHONY: tune test lint venv clean-venv
+.PHONY: tune test lint venv notebook claims clean-venv
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -23,6 +23,28 @@ test: $(STAMP)
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
 	$(BIN)/python -m pytest
+
+# JupyterLab on notebooks/ (the `notebook` extra, installed on first use).
+notebook: $(STAMP)
+	$(BIN)/python -c "import jupyterlab" 2>/dev/null || $(BIN)/python -m pip install -q -e '.[dev,notebook]'
+	$(BIN)/jupyter lab --notebook-dir=notebooks
+
+# The runs and comparisons behind docs/claims.md: every family on the DIPC and the cart-pole,
+# search seeds 1..3, quick.toml's budget (about 15 minutes on two cores).
+CLAIM_SEEDS := 1 2 3
+CLAIM_FAMILIES := asmc lqr smc sta
+claims: $(STAMP)
+	for plant in dipc cartpole; do \
+	  cfg=configs/quick.toml; [ $$plant = cartpole ] && cfg=configs/cartpole.toml; \
+	  for seed in $(CLAIM_SEEDS); do for c in $(CLAIM_FAMILIES); do \
+	    [ -f runs/claims_$${plant}_$${c}_s$$seed/pareto.parquet ] || \
+	      $(BIN)/tune --config $$cfg --set controller.name=$$c --set algorithm.seed=$$seed \
+	        --run-id claims_$${plant}_$${c}_s$$seed --quiet || exit 1; \
+	  done; done; \
+	  $(BIN)/tune compare $$(for s in $(CLAIM_SEEDS); do for c in $(CLAIM_FAMILIES); do \
+	    echo runs/claims_$${plant}_$${c}_s$$s; done; done) --holdout 20 \
+	    --out runs/claims_$$plant || exit 1; \
+	done
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests

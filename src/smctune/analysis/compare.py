@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from smctune import status as st
 from smctune.analysis.runs import NOMINAL, Response, Run, describe_condition, simulate
 from smctune.errors import UserError
 from smctune.tuning.front import hypervolume, non_dominated, reference_point
@@ -218,6 +219,50 @@ def picked_response(responses: Sequence[Response], pick: str) -> Response:
     return next(r for r in responses if pick in r.name.split(": ", 1)[1].split(" = "))
 
 
+HOLDOUT_SEED = 1000  # disturbance seed of the unseen realisations (a run's own is moved past it)
+
+
+def holdout_table(
+    runs: Sequence[Run], count: int, seed: int = HOLDOUT_SEED, pick: str = "knee"
+) -> pd.DataFrame:
+    """Each run's ``pick`` under ``count`` disturbance realisations the search never saw.
+
+    The run's config with ``scenario.count = count`` and disturbance seed
+    ``seed`` (``seed + 1`` if that is the run's own), so that every run meets
+    the same realisations.  Columns: survived (share of realisations with
+    status ``ok``), settled (share that also stay inside ``settle_band`` after
+    the settling deadline, or T/2 without one, the constraint the search
+    imposed), and the median and worst ``late_peak``, ``itau`` and ``umax``
+    over the realisations that survived.
+    """
+    from smctune import evaluation
+
+    rows = {}
+    for run in runs:
+        if not run.has_front:
+            continue
+        own = run.config.scenario.disturbance.seed
+        use = seed + 1 if seed == own else seed
+        cfg = run.config_override((f"scenario.count={count}", f"scenario.disturbance.seed={use}"))
+        setup = evaluation.make_setup(cfg)
+        member = run.members([pick])
+        res = evaluation.simulate(setup, member[run.gain_names].to_numpy(float))
+        ok = res.status[0] == st.OK
+        late = res.metrics["late_peak"][0]
+        band = cfg.scenario.settle_band
+        row = {
+            "controller": family(run),
+            "survived": f"{ok.mean():.0%}",
+            "settled": f"{(ok & (late <= band)).mean():.0%}",
+        }
+        for metric in ("late_peak", "itau", "umax"):
+            v = res.metrics[metric][0][ok]
+            row[f"{metric} median"] = float(np.median(v)) if len(v) else np.nan
+            row[f"{metric} worst"] = float(v.max()) if len(v) else np.nan
+        rows[f"{run.name}: {pick}"] = row
+    return pd.DataFrame(rows).T
+
+
 def infeasible_lines(runs: Sequence[Run]) -> list[str]:
     """What the runs without a front came closest to (their least-violating member)."""
     lines = []
@@ -262,10 +307,11 @@ def describe_runs(runs: Sequence[Run]) -> str:
     )
 
 
-def write_comparison(runs: Sequence[Run], out: Path) -> list[Path]:
+def write_comparison(runs: Sequence[Run], out: Path, holdout: int = 10) -> list[Path]:
     """Check, re-simulate and write ``compare.md`` and its figures into ``out``.
 
-    Returns the files written.
+    ``holdout`` unseen disturbance realisations test each knee's robustness
+    (:func:`holdout_table`; 0: none).  Returns the files written.
     """
     from smctune.analysis import compare_figures as cf
     from smctune.analysis.report import md_table, save_png
@@ -329,6 +375,23 @@ def write_comparison(runs: Sequence[Run], out: Path) -> list[Path]:
             "of u over the horizon's second half, per second.",
             "",
             md_table(claims, "member"),
+            "",
+        ]
+    if picked and holdout > 0:
+        cfg = runs[0].config
+        band = cfg.scenario.settle_band
+        deadline = cfg.constraints.settling_time_max
+        after = f"after {deadline:g} s" if deadline is not None else "over the second half"
+        table = holdout_table(runs, holdout)
+        text += [
+            f"## Robustness: each knee under {holdout} unseen disturbance realisations",
+            "",
+            f"The runs' disturbance ({cfg.scenario.disturbance.kind}) with seed {HOLDOUT_SEED} "
+            f"(scenarios 0..{holdout - 1}), which no search saw: the share of realisations each "
+            f"knee survives, the share in which it also stays settled (inside {band:g} {after}), "
+            "and late_peak, itau and umax over the realisations it survives.",
+            "",
+            md_table(table, "member"),
             "",
         ]
     text += ["## Figures", ""]

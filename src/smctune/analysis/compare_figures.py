@@ -96,24 +96,26 @@ def claims(picked: Sequence[Picked], pick: str = "knee", missing: Sequence[str] 
     axes = fig.subplots(2, 3, squeeze=False).ravel()
     unit = picked[0].disturbed[0].input_unit
     for ax, (metric, title) in zip(axes, CLAIM_PANELS, strict=True):
-        values = []
+        values, notes = [], []
         for k, p in enumerate(picked):
             for shift, responses, hatch in ((-0.2, p.disturbed, None), (0.2, p.nominal, "//")):
                 r = picked_response(responses, pick)
                 v = float(r.metrics[metric])
                 values.append(v)
-                shown = v if np.isfinite(v) else 0.0
                 ax.bar(
-                    k + shift, shown, width=0.38, color=run_color(p.index), hatch=hatch,
-                    edgecolor="black", alpha=0.85 if hatch is None else 0.45,
+                    k + shift, v if np.isfinite(v) else 0.0, width=0.38, color=run_color(p.index),
+                    hatch=hatch, edgecolor="black", alpha=0.85 if hatch is None else 0.45,
                 )  # fmt: skip
                 note = r.status if r.failed else ("not defined" if np.isnan(v) else "")
                 if note:
-                    ax.text(k + shift, shown, note, ha="center", va="bottom", fontsize=7,
-                            rotation=90)  # fmt: skip
+                    notes.append((k + shift, v, note))
         finite = np.array([v for v in values if np.isfinite(v) and v > 0])
         if len(finite) and is_log_scale(finite):
             ax.set_yscale("log")
+        bottom = ax.get_ylim()[0]
+        for x, v, note in notes:  # at the bar's top, or the axis bottom where there is no bar
+            y = v if np.isfinite(v) and v > bottom else bottom
+            ax.text(x, y, note, ha="center", va="bottom", fontsize=7, rotation=90)
         ax.set_xticks(range(len(picked)), [p.label for p in picked], fontsize=8, rotation=45)
         ax.set_title(title.replace("umax: peak |u|", f"umax ({unit}): peak |u|"), fontsize=10)
         ax.grid(alpha=0.3, axis="y", which="both")

@@ -8,6 +8,7 @@ from pathlib import Path
 from smctune.analysis.compare import write_comparison
 from smctune.analysis.runs import Run
 from smctune.cli import Parser
+from smctune.errors import UserError
 
 
 def main(argv: list[str]) -> int:
@@ -15,10 +16,17 @@ def main(argv: list[str]) -> int:
     p = Parser(prog="tune compare", description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="two or more run directories")
     p.add_argument("--out", default="comparison", help="output folder (default: ./comparison)")
+    p.add_argument(
+        "--holdout", type=int, default=10, metavar="N",
+        help="re-simulate each knee under N disturbance realisations no search saw (default 10; "
+        "0: none)",
+    )  # fmt: skip
     args = p.parse_args(argv)
+    if args.holdout < 0:
+        raise UserError(f"tune compare: --holdout must be >= 0 (got {args.holdout})")
     t0 = time.perf_counter()
     runs = [Run(path) for path in args.runs]
-    files = write_comparison(runs, Path(args.out))
+    files = write_comparison(runs, Path(args.out), args.holdout)
     print(f"wrote {len(files)} files to {args.out} in {time.perf_counter() - t0:.1f} s:")
     for f in files:
         print(f"  {f}")

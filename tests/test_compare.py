@@ -1,0 +1,110 @@
+"""``tune compare``: runs of several families side by side, on tiny searches."""
+
+import numpy as np
+import pytest
+
+from search_helpers import tune, write_tiny
+from smctune.analysis import load_run
+from smctune.analysis.compare import (
+    check_comparable,
+    common_reference,
+    holdout_table,
+    resimulate,
+    seeds_table,
+    summary_table,
+)
+from smctune.cli import main as cli_main
+from smctune.errors import UserError
+from smctune.tuning.front import hypervolume, non_dominated
+
+RUNS = {  # run id: --set overrides of the tiny config
+    "asmc7": [],
+    "asmc8": ["algorithm.seed=8"],
+    "smc7": ["controller.name='smc'", "algorithm.sampling='linearised'"],
+    "lqr_nothing": ["controller.name='lqr'", "constraints.umax_max=1.0"],
+}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("compare")
+    config = write_tiny(folder, generations=2)
+    for run_id, sets in RUNS.items():
+        args = [a for s in sets for a in ("--set", s)]
+        tune("--config", config, "--run-id", run_id, "--quiet", *args)
+    return folder / "runs"
+
+
+def test_compare_writes_every_figure_and_table(runs, tmp_path):
+    out = tmp_path / "cmp"
+    argv = ["compare", *(str(runs / r) for r in RUNS), "--out", str(out), "--holdout", "3"]
+    assert cli_main(argv) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        ["claims_compromise.png", "claims_knee.png", "compare.md", "fronts.png"]
+        + ["knees_disturbed.png", "knees_nominal.png"]
+    )
+    text = (out / "compare.md").read_text()
+    for run_id in RUNS:
+        assert f"| {run_id} |" in text
+    assert "`lqr_nothing` (lqr): no feasible design in 2 generations" in text
+    feasible = sum(load_run(runs / r).has_front for r in ("asmc7", "asmc8"))
+    assert "## Over search seeds" in text and f"| asmc | 7, 8 | {feasible} of 2 |" in text
+    assert "## Robustness: each knee under 3 unseen disturbance realisations" in text
+    assert "**The runs' constraints differ**" in text  # the lqr run's umax bound
+
+
+def test_hypervolumes_share_one_reference(runs):
+    chosen = [load_run(runs / r) for r in ("asmc7", "smc7")]
+    ref = common_reference(chosen)
+    fronts = [r.pareto[r.objectives].to_numpy(float) for r in chosen]
+    worst = np.log10(np.vstack(fronts)).max(axis=0)
+    np.testing.assert_allclose(ref, worst + 1.0)
+    summary = summary_table(chosen, ref)
+    for run, F in zip(chosen, fronts, strict=True):
+        expected = hypervolume(F[non_dominated(F)], ref)
+        assert summary.loc[run.name, "hypervolume"] == pytest.approx(expected)
+        assert summary.loc[run.name, "pareto members"] == len(F) > 0
+
+
+def test_seeds_and_holdout_tables(runs):
+    chosen = [load_run(runs / r) for r in ("asmc7", "asmc8", "smc7")]
+    summary = summary_table(chosen, common_reference(chosen))
+    picked = resimulate(chosen)
+    with_front = [r for r in chosen if r.has_front]
+    labels = {"asmc7": "asmc s7", "asmc8": "asmc s8", "smc7": "smc"}
+    assert [p.label for p in picked] == [labels[r.name] for r in with_front]
+    assert [p.index for p in picked] == [0 if r.name.startswith("asmc") else 1 for r in with_front]
+    seeds = seeds_table(chosen, summary, picked)
+    assert list(seeds.index) == ["asmc", "smc"]
+    assert seeds.loc["asmc", "seeds"] == "7, 8" and seeds.loc["smc", "seeds"] == "7"
+    assert seeds.loc["asmc", "feasible runs"] == f"{sum(r.has_front for r in chosen[:2])} of 2"
+    assert seeds_table(chosen[2:], summary, picked[-1:]) is None  # no family with two runs
+    held = holdout_table(chosen, count=3)
+    assert list(held.index) == [f"{r.name}: knee" for r in with_front]
+    for share in (*held["survived"], *held["settled"]):
+        assert share in {"0%", "33%", "67%", "100%"}
+
+
+def test_refusals_are_one_line(runs, tmp_path, capsys):
+    config = write_tiny(tmp_path, generations=1)
+    tune("--config", config, "--run-id", "short", "--quiet", "--set", "scenario.t_final=0.5")
+    other = tmp_path / "runs" / "short"
+    cases = [
+        ([runs / "asmc7", other], "differ in scenario.t_final (1.0 vs 0.5)"),
+        ([runs / "asmc7", runs / "asmc7"], "a run is given twice"),
+        ([runs / "asmc7"], "give at least two runs"),
+    ]
+    for paths, expected in cases:
+        assert cli_main(["compare", *map(str, paths), "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and expected in err, err
+    with pytest.raises(UserError, match="different objectives"):
+        check_comparable([load_run(runs / "asmc7"), _other_objectives(tmp_path)])
+
+
+def _other_objectives(tmp_path):
+    config = write_tiny(tmp_path, generations=1)
+    sets = ["--set", "objectives.names=['itae_theta1', 'itae_z']"]
+    tune("--config", config, "--run-id", "two", "--quiet", *sets)
+    return load_run(tmp_path / "runs" / "two")
