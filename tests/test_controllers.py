@@ -57,6 +57,21 @@ def test_lqr_applies_minus_K_x_in_closed_loop(plant):
     assert np.abs(x[-1]).max() < 0.5 * np.abs(x[0]).max()  # it regulates
 
 
+@pytest.mark.parametrize("engine", ["reference", "compiled"])
+def test_the_initial_kick_of_an_algebraic_law_counts_in_umax(engine):
+    """u(0) = -K x0 of an LQR is its largest input from a tilt: umax is the max over the grid."""
+    from smctune.plants import PLANTS
+    from smctune.simulate import get_engine
+
+    plant = PLANTS["cartpole"]()
+    weights = lqr_weights(plant)
+    sc = scenarios_for(plant, "none", plant.x0, t_final=1.0)
+    res = get_engine(engine)(plant, CONTROLLERS["lqr"](), weights[None], sc, record=True)
+    u = res.trajectory["u"][0, 0]
+    assert abs(u[0]) > np.abs(u[1:]).max()  # the largest input is the first
+    assert res.metrics["umax"][0, 0] == abs(u[0])
+
+
 def _design(plant, family):
     """A decision vector of ``family`` whose surface comes from a linear design."""
     space = family.space(plant.n)

@@ -66,7 +66,7 @@ def effort_step(itau, umax, tv, energy, late_tv, udot_max, hdt, t0, t1, u0, u1, 
     du = abs(u1 - u0)
     return (
         itau + hdt * (t0 * a0 + t1 * a1),  # the trapezoid of t |u|, as trapezoid() writes it
-        np.maximum(umax, a1),
+        np.maximum(np.maximum(umax, a0), a1),  # a0 too: an algebraic law's u(0) counts
         tv + du,
         energy + hdt * (u0 * u0 + u1 * u1),
         late_tv + late * du,
