@@ -108,3 +108,24 @@ def _other_objectives(tmp_path):
     sets = ["--set", "objectives.names=['itae_theta1', 'itae_z']"]
     tune("--config", config, "--run-id", "two", "--quiet", *sets)
     return load_run(tmp_path / "runs" / "two")
+
+
+def test_compare_notebook_runs_end_to_end(runs, tmp_path):
+    import nbformat
+    from nbclient import NotebookClient
+
+    from conftest import ROOT
+
+    nb = nbformat.read(ROOT / "notebooks" / "compare.ipynb", as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    assert "parameters" in first.metadata.get("tags", [])
+    paths = [str(runs / r) for r in RUNS]
+    first.source = f"RUNS = {paths!r}\nHOLDOUT = 2"
+    client = NotebookClient(
+        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert sum("image/png" in o.get("data", {}) for o in outputs) == 3
+    assert any("no feasible design" in str(o.get("text", "")) for o in outputs)

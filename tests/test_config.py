@@ -157,5 +157,17 @@ def test_every_shipped_config_runs_a_tiny_search(path, tmp_path):
     manifest = json.loads((result.path / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["generations_done"] == 1
     assert (result.path / "pareto.parquet").exists()
+    # The searched box is the file's [search.bounds] over the family's defaults, read apart.
+    import tomllib
+
+    from smctune.controllers import CONTROLLERS
+
     cfg = config.load(path)
-    assert len(cfg.bounds()[0]) == len(cfg.variable_names)  # every variable has bounds
+    raw = tomllib.loads(path.read_text()).get("search", {}).get("bounds", {})
+    family = CONTROLLERS[cfg.controller.name]()
+    defaults = family.default_bounds(cfg.n)
+    lower, upper = cfg.bounds()
+    assert len(lower) == len(family.variables(cfg.n)) == len(defaults)
+    for name, lo, hi in zip(family.variables(cfg.n), lower, upper, strict=True):
+        assert (lo, hi) == tuple(map(float, raw.get(name, defaults[name]))), name
+        assert lo < hi, name

@@ -163,13 +163,23 @@ def test_crossover_fraction_is_honoured(fraction):
         assert np.min(np.abs(X - x).sum(axis=1)) > 0
 
 
-def test_archive_records_origin_and_crossover_share(tmp_path):
+def test_archive_records_origin_and_birth(tmp_path):
+    """Each survivor's operator and generation of birth; the share of crossover children among
+    all offspring (not archived, only survivors are) is test_crossover_fraction_is_honoured's."""
     cfg = write_tiny(tmp_path, generations=3)
     tune("--config", cfg, "--run-id", "o", "--quiet")
-    gen0 = pd.read_parquet(tmp_path / "runs" / "o" / "generations" / "gen_000000.parquet")
-    assert set(gen0["origin"]) == {"sampling"} and (gen0["born"] == 0).all()
-    later = pd.read_parquet(tmp_path / "runs" / "o" / "generations" / "gen_000003.parquet")
-    assert set(later["origin"]) <= {"sampling", "crossover", "mutation"}
+    gens = tmp_path / "runs" / "o" / "generations"
+    frames = [pd.read_parquet(gens / f"gen_{g:06d}.parquet") for g in range(4)]
+    assert set(frames[0]["origin"]) == {"sampling"} and (frames[0]["born"] == 0).all()
+    later = pd.concat(frames[1:])
+    assert (
+        {"crossover", "mutation"} <= set(later["origin"]) <= {"sampling", "crossover", "mutation"}
+    )
+    assert ((later["origin"] == "sampling") == (later["born"] == 0)).all()
+    assert (later["born"] <= later["generation"]).all()
+    for g in range(1, 4):  # a survivor born before g was in generation g - 1 already
+        older = frames[g][frames[g]["born"] < g]
+        assert set(older["born"]) <= set(frames[g - 1]["born"])
 
 
 def test_simulate_pick_reproduces_archived_metrics(tmp_path):
