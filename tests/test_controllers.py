@@ -4,25 +4,13 @@ against an independent computation, options, decision spaces and the listing."""
 import numpy as np
 import pytest
 
-from conftest import ROOT, scenarios_for, small_x0
+from conftest import ROOT, fd_linearisation, scenarios_for, small_x0
 from smctune import config
 from smctune import status as st
 from smctune.controllers import CONTROLLERS, DecisionSpace
 from smctune.errors import UserError
 from smctune.plants.linear import linearise
 from smctune.simulate.reference import simulate as reference
-
-
-def fd_linearisation(plant, h=1e-5):
-    """A (2n, 2n), b (2n,) by central differences of the plant's dynamics at the origin."""
-    n2 = 2 * plant.n
-    A = np.empty((n2, n2))
-    for j in range(n2):
-        e = np.zeros(n2)
-        e[j] = h
-        A[:, j] = (plant.dynamics(e, 0.0) - plant.dynamics(-e, 0.0)) / (2 * h)
-    b = (plant.dynamics(np.zeros(n2), h) - plant.dynamics(np.zeros(n2), -h)) / (2 * h)
-    return A, b
 
 
 def lqr_weights(plant):

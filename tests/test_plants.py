@@ -6,7 +6,7 @@ Nothing here is per plant: a new registry entry is tested by this file as it sta
 import numpy as np
 import pytest
 
-from conftest import random_states
+from conftest import fd_linearisation, random_states
 from smctune.plants.dual import Dual
 from smctune.plants.linear import linearise
 
@@ -110,13 +110,7 @@ def test_origin_is_an_equilibrium(plant):
 def test_linearisation_matches_finite_differences(plant):
     A, b = linearise(plant)
     n2 = 2 * plant.n
-    h = 1e-6
-    A_fd = np.empty((n2, n2))
-    for j in range(n2):
-        e = np.zeros(n2)
-        e[j] = h
-        A_fd[:, j] = (plant.dynamics(e, 0.0) - plant.dynamics(-e, 0.0)) / (2 * h)
-    b_fd = (plant.dynamics(np.zeros(n2), h) - plant.dynamics(np.zeros(n2), -h)) / (2 * h)
+    A_fd, b_fd = fd_linearisation(plant, h=1e-6)
     np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(b, b_fd, rtol=1e-6, atol=1e-8)
     # Controllable from the input: the search has something to tune.
