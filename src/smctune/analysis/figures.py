@@ -71,18 +71,23 @@ def objective_label(run: Run, objective: str) -> str:
 
 
 def member_color(name: str, index: int = 0) -> str:
-    """Colour of a member by its name (knee, compromise, ``pareto[i]`` or a gain set)."""
+    """Colour of a member by its name (knee, compromise, ``pareto[i]``, ``least-violating i``
+    or a gain set).
+    """
     if name.startswith("knee"):
         return KNEE
     if name.startswith("compromise"):
         return COMPROMISE
-    if name.startswith("pareto["):
+    if name.startswith(NUMBERED):
         return OTHERS[index % len(OTHERS)]
     return GAIN_SET
 
 
+NUMBERED = ("pareto[", "least-violating")  # members told apart by colour, in order
+
+
 def _colors(responses: Sequence[Response]) -> list[str]:
-    others = [n for n in dict.fromkeys(r.name for r in responses) if n.startswith("pareto[")]
+    others = [n for n in dict.fromkeys(r.name for r in responses) if n.startswith(NUMBERED)]
     return [
         member_color(r.name, others.index(r.name) if r.name in others else 0) for r in responses
     ]

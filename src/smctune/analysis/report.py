@@ -274,11 +274,13 @@ def _clear(out: Path) -> None:
         old.unlink(missing_ok=True)
 
 
+FAILING = (
+    'use `algorithm.sampling = "linearised"` (it seeds the population with stabilising linear '
+    "designs), more generations, or check `scenario.x0` and `scenario.limits`"
+)
 # What to try when a constraint binds: the config keys that relax it, or the search's.
 ADVICE = {
-    "g_stability": "no candidate survived every scenario: use `algorithm.sampling = "
-    '"linearised"` (seeds the population with stabilising linear designs), more '
-    "generations, or check `scenario.x0` and `scenario.limits`",
+    "g_stability": "candidates fail before T: " + FAILING,
     "g_itau": "the effort bound binds: raise `constraints.itau_max`, or search longer",
     "g_umax": "the peak-input bound binds: raise `constraints.umax_max`, or search longer",
     "g_final": "the state is not inside `constraints.final_error_max` at T: search longer, or "
@@ -332,6 +334,10 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
     binding = binding_constraints(run)
     worst = str(binding.index[0])
     pop = run.final_population
+    failed = float((pop["status"] != "ok").mean())
+    more = ""
+    if failed > 0.5 and worst != "g_stability":
+        more = f" {failed:.0%} of the final population fails a scenario: {FAILING}."
     out = [_header(run), ""]
     out += [
         "## No design met the constraints",
@@ -347,7 +353,7 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
         "",
         md_table(binding, "constraint"),
         "",
-        f"**What to try next:** {ADVICE.get(worst, 'search longer')}. This run searched "
+        f"**What to try next:** {ADVICE.get(worst, 'search longer')}.{more} This run searched "
         f"{done} generations of {a.population}; `configs/quick.toml` searches 100 of 100 and "
         "finds feasible designs on the DIPC.",
         "",
