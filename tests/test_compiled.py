@@ -50,6 +50,10 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
     Candidates whose linearised loop is unstable are compared on their statuses
     only: they grow, or near-singular equivalent controls blow up, and amplify
     round-off (a crane SMC candidate with a mode at +4 /s drifts by 2e-3 in 1 s).
+    So are LQR candidates with a mode beyond RK4's stability interval, which a
+    uniform draw of Q and R can give: they survive only by luck of the
+    nonlinearity and amplify round-off too (6.5e-9 in itau for a DIPC
+    candidate with |lambda| dt = 3.2).
     A family in ``CHATTERING`` is compared on its stable candidates only, and
     under a disturbance to its own tolerance: a chattering s changes sign one
     step apart where the engines round an ulp apart.
@@ -60,9 +64,13 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
 
     ref = reference(plant, controller, gains, sc, options, limits)
     out = compiled(plant, controller, gains, sc, options, limits)
-    stable = np.broadcast_to(
-        (controller.zero_dynamics(*linearise(plant), gains) < 0)[:, None], ref.status.shape
-    )
+    A, b = linearise(plant)
+    stable = controller.zero_dynamics(A, b, gains) < 0
+    if controller.name == "lqr":  # and inside RK4's stability interval (|lambda dt| < 2.78)
+        K = np.column_stack(list(controller.derive(gains, A, b).values()))
+        fastest = [np.abs(np.linalg.eigvals(A - np.outer(b, k))).max() for k in K]
+        stable &= np.array(fastest) * sc.dt < 2.5
+    stable = np.broadcast_to(stable[:, None], ref.status.shape)
     chattering = controller.name in CHATTERING
     compared = stable if chattering else np.ones_like(stable)
     rtol = CHATTERING.get(controller.name, RTOL) if disturbed else RTOL
