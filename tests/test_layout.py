@@ -63,3 +63,21 @@ def test_the_tree_names_the_pipeline():
     assert {"archive", "analysis", "cli", "codegen"} <= folders
     assert (PACKAGE / "objectives.py").exists()
     assert {p.name for p in (PACKAGE / "simulate").iterdir()} >= {"reference.py", "compiled"}
+
+
+def test_the_notebook_can_be_opened_from_the_readme():
+    """`make notebook` installs the notebook extra (JupyterLab) and starts it on notebooks/."""
+    import re
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"
+    ]
+    assert any(dep.startswith("jupyterlab") for dep in extras["notebook"])
+    makefile = (ROOT / "Makefile").read_text()
+    recipe = re.search(r"^notebook:.*\n((?:\t.*\n)+)", makefile, re.M)
+    assert recipe, "no notebook target in the Makefile"
+    assert "[dev,notebook]" in recipe.group(1) and "--notebook-dir=notebooks" in recipe.group(1)
+    readme = (ROOT / "README.md").read_text()
+    assert "make notebook" in readme
+    assert all((ROOT / "notebooks" / nb).exists() for nb in ("pareto_front.ipynb", "compare.ipynb"))
