@@ -138,6 +138,24 @@ def test_singular_and_zero_B_like_the_reference():
     assert np.isfinite(out.metrics["itau"]).all() and np.isfinite(out.metrics["tv_u"]).all()
 
 
+@pytest.mark.parametrize("family", ["asmc", "smc", "sta"])
+def test_a_singular_law_at_t0_fails_quietly(family):
+    """B = 0 from the start (c_even = 0): status singular, and no warning reaches the user."""
+    import warnings
+
+    from smctune.controllers import CONTROLLERS
+
+    plant, controller = PLANTS["dipc"](), CONTROLLERS[family]()
+    space = controller.space(plant.n)
+    g = np.array(space.lower)[None] * 0.5 + np.array(space.upper)[None] * 0.5
+    g[:, 1:6:2] = 0.0
+    sc = scenarios_for(plant, "smooth", t_final=0.05)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for engine in (reference, compiled):
+            assert (engine(plant, controller, g, sc).status == st.SINGULAR).all()
+
+
 # -- the lanes' own arithmetic -----------------------------------------------------------
 def test_sincos_exp_and_tanh_match_numpy():
     from numba import njit

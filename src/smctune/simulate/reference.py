@@ -96,10 +96,11 @@ class Loop:
         x, zs = z0[:, : 2 * n], tuple(z0[:, 2 * n + j] for j in range(z0.shape[1] - 2 * n))
         xs = tuple(x[:, j] for j in range(2 * n))
         f, b = self.plant.f_b_lists(x, self.params)
-        u = self.control(xs, f, b, zs, 0.0)
-        seen = self._seen(x, f, b, u, d0)
-        xd = tuple(seen[:, j] for j in range(2 * n))
-        values = self.law.initial(xs, xd, f, b, zs, self.gains, 0.0)
+        with np.errstate(all="ignore"):  # a singular law (B = 0) fails at its first step
+            u = self.control(xs, f, b, zs, 0.0)
+            seen = self._seen(x, f, b, u, d0)
+            xd = tuple(seen[:, j] for j in range(2 * n))
+            values = self.law.initial(xs, xd, f, b, zs, self.gains, 0.0)
         self.init = tuple(np.broadcast_to(v, x.shape[:1]).astype(float) for v in values)
 
     def _seen(self, x, f, b, u, d):
@@ -232,7 +233,8 @@ def simulate(
     z = np.zeros((E, nz))
     z[:, : 2 * n] = scenarios.x0
     loop.start(z, D[scen, 0])
-    u = loop.output(z, 0.0)
+    with np.errstate(all="ignore"):  # as in start()
+        u = loop.output(z, 0.0)
 
     names = obj.metric_names(plant.coordinate_names)
     itae = np.zeros((E, n))
