@@ -129,3 +129,22 @@ def test_compare_notebook_runs_end_to_end(runs, tmp_path):
     assert not [o for o in outputs if o.output_type == "error"]
     assert sum("image/png" in o.get("data", {}) for o in outputs) == 3
     assert any("no feasible design" in str(o.get("text", "")) for o in outputs)
+
+
+def test_one_spike_does_not_flatten_the_other_curves():
+    from smctune.analysis import figures
+    from smctune.analysis.compare_figures import _clip_outliers
+
+    t = np.linspace(0, 1, 101)
+    calm, spike = np.sin(6 * t), np.where(t == 0, 4470.0, np.cos(6 * t))
+    ax = figures.new_figure(4, 3).add_subplot()
+    ax.plot(t, calm)
+    ax.plot(t, spike)
+    _clip_outliers(ax, [calm, spike])
+    np.testing.assert_allclose(ax.get_ylim(), (-1.15, 1.15), rtol=1e-3)
+    assert "4.47e+03" in ax.texts[0].get_text()
+    ax2 = figures.new_figure(4, 3).add_subplot()
+    ax2.plot(t, calm)
+    limits = ax2.get_ylim()
+    _clip_outliers(ax2, [calm, 2 * calm])  # comparable curves: the axis is left alone
+    assert ax2.get_ylim() == limits and not ax2.texts

@@ -127,6 +127,21 @@ def claims(picked: Sequence[Picked], pick: str = "knee", missing: Sequence[str] 
     return fig
 
 
+def _clip_outliers(ax, curves: Sequence[np.ndarray]) -> None:
+    """Limit the y axis to the other curves when one curve's peak would flatten them.
+
+    When the largest curve peaks at more than five times the next, the axis
+    spans the next one's range (with a margin), and the panel says how far the
+    clipped curve goes.
+    """
+    peaks = sorted((np.nanmax(np.abs(c)) for c in curves if np.isfinite(c).any()), reverse=True)
+    if len(peaks) < 2 or not peaks[0] > 5 * peaks[1] > 0:
+        return
+    ax.set_ylim(-1.15 * peaks[1], 1.15 * peaks[1])
+    ax.text(0.99, 0.95, f"clipped: one curve reaches ±{peaks[0]:.3g}", transform=ax.transAxes,
+            ha="right", va="top", fontsize=8, color="grey")  # fmt: skip
+
+
 def responses(picked: Sequence[Picked], pick: str = "knee", nominal: bool = False) -> Figure:
     """Every coordinate and u of each run's ``pick``, overlaid, one colour per family."""
     chosen = [picked_response(p.nominal if nominal else p.disturbed, pick) for p in picked]
@@ -142,6 +157,7 @@ def responses(picked: Sequence[Picked], pick: str = "knee", nominal: bool = Fals
             return r.u if c is None else r.coordinate(c)[0]
 
         fg.plot_responses(ax, chosen, series, label, colors=colors)
+        _clip_outliers(ax, [series(r) for r in chosen])
     axes[0].legend(fontsize=8, loc="best", framealpha=0.85)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(f"Each run's {pick}, {r0.condition}", fontsize=11)
