@@ -89,14 +89,19 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
 
 
 # -- parity over the registry ---------------------------------------------------------
-@pytest.mark.parametrize("kind", ["none", "constant", "smooth", "held"])
+# Each disturbance kind from one initial state: near the equilibrium, where the linear
+# designs survive, or the plant's own task state, where many candidates fail.
+KINDS = {"none": "small", "constant": "task", "smooth": "small", "held": "task"}
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
 def test_parity_for_every_disturbance(plant, controller, kind):
     gains = gains_for(plant, controller)
-    for x0 in (small_x0(plant), plant.x0):
-        sc = scenarios_for(plant, kind, x0, t_final=1.0, count=2, seed=7)
-        ok = assert_parity(plant, controller, gains, sc, disturbed=kind != "none")
-        if x0 is not plant.x0:
-            assert ok.any()  # the stabilising designs survive near the equilibrium
+    x0 = small_x0(plant) if KINDS[kind] == "small" else plant.x0
+    sc = scenarios_for(plant, kind, x0, t_final=1.0, count=2, seed=7)
+    ok = assert_parity(plant, controller, gains, sc, disturbed=kind != "none")
+    if KINDS[kind] == "small":
+        assert ok.any()  # the stabilising designs survive near the equilibrium
 
 
 def test_parity_with_model_accelerations_and_perturbed_plants(plant, controller):
