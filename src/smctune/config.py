@@ -31,18 +31,20 @@ class Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
+def _registered(name: str, registry, kind: str) -> str:
+    """``name`` if ``registry`` has it, else a ValueError listing what it has."""
+    if name not in registry:
+        raise ValueError(f"unknown {kind} {name!r}; expected one of {sorted(registry)}")
+    return name
+
+
 class PlantConfig(Section):
     """``[plant]``: the plant's registry name and its physical parameters (SI units)."""
 
     model_config = ConfigDict(extra="allow", frozen=True)
     name: str = "dipc"
 
-    @field_validator("name")
-    @classmethod
-    def _known(cls, v):
-        if v not in PLANTS:
-            raise ValueError(f"unknown plant {v!r}; expected one of {sorted(PLANTS)}")
-        return v
+    _known = field_validator("name")(lambda v: _registered(v, PLANTS, "plant"))
 
     @model_validator(mode="after")
     def _params(self):
@@ -127,12 +129,7 @@ class ControllerConfig(Section):
     measurement: Literal["measured", "model"] = "measured"
     singular_tol: Annotated[float, Field(gt=0, lt=1)] = 1e-6
 
-    @field_validator("name")
-    @classmethod
-    def _known(cls, v):
-        if v not in CONTROLLERS:
-            raise ValueError(f"unknown controller {v!r}; expected one of {sorted(CONTROLLERS)}")
-        return v
+    _known = field_validator("name")(lambda v: _registered(v, CONTROLLERS, "controller"))
 
     @model_validator(mode="after")
     def _options(self):
