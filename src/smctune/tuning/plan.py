@@ -24,8 +24,9 @@ RESULT_FIELDS = 64
 # Per candidate and archive column (float64): the frame, its Arrow table and the parquet bytes.
 ARCHIVE_COPIES = 3
 # Candidates x steps of the calibration, per engine: enough work that the per-call overhead
-# (about 15 ms) costs the compiled engine's rate under a fifth, and about 0.1 s of either engine.
-CALIBRATION = {"compiled": (512, 1000), "reference": (64, 200)}
+# (about 15 ms) costs the compiled engine's rate under a fifth; the reference engine, whose
+# steps cost far more, gets a token run (a restarted search pays it each time).
+CALIBRATION = {"compiled": (512, 1000), "reference": (32, 100)}
 
 
 def _sizes(cfg: Config) -> tuple[int, int, int, int]:
