@@ -141,16 +141,9 @@ def test_bad_input_from_the_console(tmp_path):
     assert "Traceback" not in out.stderr
 
 
-FAILED_FIGURES = [
-    "convergence",
-    "statuses",
-    "sliding_surface",
-    "adaptive_parameter",
-    "state_theta1",
-    "state_theta2",
-    "state_z",
-    "control",
-]
+# Without a front: no front, gains or comparisons with the first member; the rest as usual.
+FRONT_ONLY = {"front_3d", "front_pairs", "gains_parallel", "nominal_vs_disturbed"}
+FAILED_FIGURES = [f for f in FIGURES if f not in FRONT_ONLY and not f.startswith("gain_set_")]
 
 
 @pytest.fixture(scope="module")

@@ -269,9 +269,8 @@ def infeasible_lines(runs: Sequence[Run]) -> list[str]:
     for run in runs:
         if run.has_front:
             continue
-        pop = run.final_population
-        best = pop.loc[pop["cv"].idxmin()]
-        g = [c for c in pop.columns if c.startswith("g_")]
+        best = run.least_violating(1).iloc[0]
+        g = [c for c in best.index if c.startswith("g_")]
         worst = max(g, key=lambda c: float(best[c]))
         lines.append(
             f"- `{run.name}` ({family(run)}): no feasible design in "
@@ -314,16 +313,14 @@ def write_comparison(runs: Sequence[Run], out: Path, holdout: int = 10) -> list[
     (:func:`holdout_table`; 0: none).  Returns the files written.
     """
     from smctune.analysis import compare_figures as cf
-    from smctune.analysis.report import md_table, save_png
+    from smctune.analysis.report import clear_outputs, md_table, save_png
     from smctune.io import write_text
 
     check_comparable(runs)
     ref = common_reference(runs)
     summary = summary_table(runs, ref)
     picked = resimulate(runs)
-    out.mkdir(parents=True, exist_ok=True)
-    for old in [*out.glob("*.png"), out / "compare.md"]:
-        old.unlink(missing_ok=True)
+    clear_outputs(out, "compare.md")
     files: list[Path] = []
     hv = summary["hypervolume"].astype(float).to_dict()
     save_png(cf.fronts(runs, hv), out / "fronts.png", files)

@@ -94,6 +94,13 @@ def _metrics_table(responses: list[Response], objectives: list[str]) -> pd.DataF
     return pd.DataFrame(rows).T
 
 
+def _gains_table(run: Run, members: pd.DataFrame) -> str:
+    """The members' gains as a markdown table, with their row in the Pareto set or population."""
+    gains = members[run.gain_names].copy()
+    gains.insert(0, "row", members["row"])
+    return md_table(gains, "member")
+
+
 def _header(run: Run) -> str:
     cfg = run.config
     sc, c, a = cfg.scenario, cfg.constraints, cfg.algorithm
@@ -199,9 +206,7 @@ def write_markdown(
     if note:
         out += [note, ""]
     out += ["## Chosen members", "", "Gains:", ""]
-    gains = members[run.gain_names].copy()
-    gains.insert(0, "row", members["row"])
-    out += [md_table(gains, "member"), ""]
+    out += [_gains_table(run, members), ""]
     out += [
         f"Re-simulated ({run.config.execution.engine} engine, scenario {tuned[0].scenario}): "
         f"`{tuned[0].name}` also "
@@ -230,8 +235,7 @@ def write_markdown(
         out += [md_table(_metrics_table([gs, first], objectives), "outcome"), ""]
     out += _status_lines(run, tuned + nominal + ([gs] if gs is not None else []))
     out += ["", "## Figures", ""]
-    for f in files:
-        out.append(f"- [{f.name}]({f.name}): {_figure_text(f.stem)}")
+    out += [f"- [{f.name}]({f.name}): {_figure_text(f.stem)}" for f in files]
     return "\n".join(out) + "\n"
 
 
@@ -268,9 +272,10 @@ def _response_figures(run: Run, responses: list[Response], out: Path, files: lis
     save_png(fg.control(responses), out / "control.png", files)
 
 
-def _clear(out: Path) -> None:
+def clear_outputs(out: Path, markdown: str) -> None:
+    """Make ``out`` and remove an earlier report's PNG files and its ``markdown`` file."""
     out.mkdir(parents=True, exist_ok=True)
-    for old in [*out.glob("*.png"), out / "report.md"]:
+    for old in [*out.glob("*.png"), out / markdown]:
         old.unlink(missing_ok=True)
 
 
@@ -330,7 +335,8 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
     """The text of report.md for a run that found no feasible design."""
     a = run.config.algorithm
     done = int(run.manifest.get("generations_done", 0))
-    h = hypervolume_history(run)
+    history = run.history
+    first_cv = float(history.loc[history["generation"] == 0, "cv"].min())
     binding = binding_constraints(run)
     worst = str(binding.index[0])
     pop = run.final_population
@@ -346,7 +352,7 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
         f"met every constraint: the Pareto set is empty. The final population has "
         f"{int((pop['status'] == 'ok').sum())} of {len(pop)} individuals surviving every "
         f"scenario; its least total violation is cv = {float(pop['cv'].min()):.4g} "
-        f"(generation 0: {float(h['best_cv'].iloc[0]):.4g}; cv < 1 means it survived).",
+        f"(generation 0: {first_cv:.4g}; cv < 1 means it survived).",
         "",
         f"**What binds:** `{worst}` ({CONSTRAINT_TEXT.get(worst, worst)}), the largest "
         "violation of the least-violating member. Per constraint, in the final population:",
@@ -362,9 +368,7 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
         "Gains:",
         "",
     ]
-    gains = members[run.gain_names].copy()
-    gains.insert(0, "row", members["row"])
-    out += [md_table(gains, "member"), ""]
+    out += [_gains_table(run, members), ""]
     out += [
         f"Re-simulated ({run.config.execution.engine} engine, scenario {tuned[0].scenario}). "
         "zero_dyn_max_re (1/s): the largest real part of the linearised closed loop's "
@@ -375,8 +379,7 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
     ]
     out += _status_lines(run, tuned)
     out += ["", "## Figures", ""]
-    for f in files:
-        out.append(f"- [{f.name}]({f.name}): {_figure_text(f.stem)}")
+    out += [f"- [{f.name}]({f.name}): {_figure_text(f.stem)}" for f in files]
     return "\n".join(out) + "\n"
 
 
@@ -385,7 +388,7 @@ def make_failed_report(run: Run, scenario: int = 0, out: Path | None = None) -> 
     members = run.least_violating()
     tuned = simulate(run, members[run.gain_names], scenario=scenario)
     out = out or run.path / "report"
-    _clear(out)
+    clear_outputs(out, "report.md")
     files: list[Path] = []
     save_png(fg.convergence(run), out / "convergence.png", files)
     save_png(fg.statuses(run), out / "statuses.png", files)
@@ -423,7 +426,7 @@ def make_report(
     nominal = simulate(run, members[names].iloc[:1], overrides=NOMINAL, scenario=scenario)
 
     out = out or run.path / "report"
-    _clear(out)
+    clear_outputs(out, "report.md")
     files: list[Path] = []
     if len(run.objectives) == 3:
         save_png(fg.front_3d(run), out / "front_3d.png", files)

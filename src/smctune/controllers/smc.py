@@ -32,6 +32,16 @@ def surface(s: Signals):
     return sigma, B, u_eq, scale
 
 
+def surface_variables(n: int, rest: list[str]) -> list[str]:
+    """The surface weights c1..c_{2n}, then the law's other variables ``rest``."""
+    return [f"c{i + 1}" for i in range(2 * n)] + rest
+
+
+def surface_bounds(n: int, rest: dict) -> dict:
+    """Default bounds: [-20, 20] for every surface weight, then ``rest``."""
+    return {f"c{i + 1}": (-20.0, 20.0) for i in range(2 * n)} | rest
+
+
 def surface_designs(plant, lo, hi, count, rng, n_rest):
     """Decision vectors [c, rest] whose surface c.x comes from linear designs.
 
@@ -63,13 +73,10 @@ u = u_eq - (eta sat(s / phi) + xi s) / B,  u_eq = -(sum c_2i f_i + sum c_2i-1 x_
     option_defaults = {"phi": 0.05}
 
     def variables(self, n):
-        return [f"c{i + 1}" for i in range(2 * n)] + ["eta", "xi"]
+        return surface_variables(n, ["eta", "xi"])
 
     def default_bounds(self, n):
-        return {f"c{i + 1}": (-20.0, 20.0) for i in range(2 * n)} | {
-            "eta": (0.01, 50.0),
-            "xi": (0.1, 50.0),
-        }
+        return surface_bounds(n, {"eta": (0.01, 50.0), "xi": (0.1, 50.0)})
 
     def law(self, s: Signals) -> Law:
         import sympy as sp

@@ -14,7 +14,7 @@ integrated once.)
 from __future__ import annotations
 
 from smctune.controllers.base import Controller, Law, Signals
-from smctune.controllers.smc import surface, surface_designs
+from smctune.controllers.smc import surface, surface_bounds, surface_designs, surface_variables
 from smctune.controllers.surfaces import state_surface_max_re
 
 
@@ -31,13 +31,10 @@ u = u_eq + (-k1 |s|^(1/2) sgn(s) + w) / B,  w' = -k2 sgn(s)
     states = ("w",)
 
     def variables(self, n):
-        return [f"c{i + 1}" for i in range(2 * n)] + ["k1", "k2"]
+        return surface_variables(n, ["k1", "k2"])
 
     def default_bounds(self, n):
-        return {f"c{i + 1}": (-20.0, 20.0) for i in range(2 * n)} | {
-            "k1": (0.01, 50.0),
-            "k2": (0.01, 100.0),
-        }
+        return surface_bounds(n, {"k1": (0.01, 50.0), "k2": (0.01, 100.0)})
 
     def law(self, s: Signals) -> Law:
         import sympy as sp
