@@ -9,6 +9,7 @@ in parallel on Python threads.  A lane's result does not depend on its group.
 
 from __future__ import annotations
 
+import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,12 +26,16 @@ from smctune.simulate.reference import Loop
 from smctune.simulate.types import ControllerOptions, Limits, SimResult
 
 
+@functools.cache
+def _engine_sources() -> tuple[str, ...]:
+    """The engine's own sources and versions: read once per process, not on every simulation."""
+    parts = package_sources("smctune.simulate.compiled", "smctune.objectives")
+    return tuple(parts + versions("numba", "llvmlite"))
+
+
 def kernel_key(plant: Plant, controller: Controller) -> str:
     """Digest of everything the pair's generated kernel depends on."""
-    parts = [plant.definition_key(), controller.definition_key(plant.n)]
-    parts += package_sources("smctune.simulate.compiled", "smctune.objectives")
-    parts += versions("numba", "llvmlite")
-    return digest(parts)
+    return digest([plant.definition_key(), controller.definition_key(plant.n), *_engine_sources()])
 
 
 def kernel_for(plant: Plant, controller: Controller):
