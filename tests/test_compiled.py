@@ -16,12 +16,14 @@ from smctune.simulate.reference import simulate as reference
 
 RTOL = 1e-9
 # Families whose disturbed runs chatter in s (sgn(s) in a rate that u follows
-# directly), with the engines' measured agreement: super-twisting's w' = -k2 sgn(s)
-# moves u by k2 dt when a sign flips a step apart; 2.4e-3 in itau (crane, 1 s), and
-# The metrics of the chattering itself differ as realisations do (chatter_u by 40%,
-# crane, perturbed): they are not compared element by element for these families.
-CHATTERING = {"sta": 1e-2}
-CHATTER_METRICS = ("tv_u", "chatter_u", "udot_max")
+# directly). Their closed loop is ill-conditioned at round-off level: moving x0
+# by one ulp moves the reference's own metrics by as much as the engines differ
+# (super-twisting, 1 s: itau by 2.5e-3 on the cart-pole, chatter_u by 9 %
+# on the Furuta pendulum). So under a disturbance they are held, element by
+# element, to SENSITIVITY times the reference's spread over one-ulp changes of
+# x0, and never looser than RTOL: a well-conditioned case stays at 1e-9.
+CHATTERING = {"sta"}
+SENSITIVITY = 30.0
 
 
 def perturbation(plant):
@@ -44,6 +46,51 @@ def gains_for(plant, controller, count=10, seed=0):
     return np.vstack([*designs, draws])
 
 
+def roundoff_spread(plant, controller, gains, sc, options=None, limits=None, record=False):
+    """Per metric (or recorded signal), the largest change of the reference's results when x0
+    moves by one ulp.
+
+    Two nudges of the first coordinate, up and down; an element that fails in
+    either gets an infinite spread (its status is compared, not its values).
+    """
+    import dataclasses
+
+    def values(result):
+        return result.trajectory if record else result.metrics
+
+    ref = reference(plant, controller, gains, sc, options, limits, record=record)
+    spread, fails = {}, np.zeros(ref.status.shape, bool)
+    for direction in (np.inf, -np.inf):
+        x0 = np.array(sc.x0, float)
+        x0[0] = np.nextafter(x0[0], direction)
+        nudged = reference(
+            plant, controller, gains, dataclasses.replace(sc, x0=x0), options, limits, record=record
+        )
+        fails |= nudged.status != ref.status
+        for name, r in values(ref).items():
+            with np.errstate(invalid="ignore"):  # inf - inf: a never-settled element
+                gap = np.abs(values(nudged)[name] - r)
+            spread[name] = np.fmax(spread.get(name, gap), gap)
+
+    def marked(v):  # per element (P, S, ...) only: t and d are the scenarios' own
+        if v.shape[:2] != fails.shape:
+            return v
+        return np.where(fails.reshape(fails.shape + (1,) * (v.ndim - 2)), np.inf, v)
+
+    return {name: marked(v) for name, v in spread.items()}
+
+
+def assert_within(name, k, r, tol, mask):
+    """|k - r| <= tol on mask (equal infinities and NaNs agree), naming the largest gap."""
+    with np.errstate(invalid="ignore"):
+        gap = np.where((k == r) | (np.isnan(k) & np.isnan(r)), 0.0, np.abs(k - r))
+    bad = np.broadcast_to(mask, gap.shape) & (gap > 0) & ~(gap <= tol)
+    assert not bad.any(), (
+        f"{name}: {bad.sum()} of {mask.sum()} elements differ; the largest gap "
+        f"{gap[bad].max():.3g} was allowed {np.broadcast_to(tol, gap.shape)[bad].min():.3g}"
+    )
+
+
 def assert_parity(plant, controller, gains, sc, options=None, limits=None, disturbed=True):
     """The engines agree: statuses, failure times, and metrics within a tolerance.
 
@@ -55,8 +102,7 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
     nonlinearity and amplify round-off too (6.5e-9 in itau for a DIPC
     candidate with |lambda| dt = 3.2).
     A family in ``CHATTERING`` is compared on its stable candidates only, and
-    under a disturbance to its own tolerance: a chattering s changes sign one
-    step apart where the engines round an ulp apart.
+    under a disturbance within SENSITIVITY times its own round-off spread.
 
     Returns the mask of the ``ok`` elements whose metrics were compared.
     """
@@ -73,16 +119,19 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
     stable = np.broadcast_to(stable[:, None], ref.status.shape)
     chattering = controller.name in CHATTERING
     compared = stable if chattering else np.ones_like(stable)
-    rtol = CHATTERING.get(controller.name, RTOL) if disturbed else RTOL
+    spread = None
+    if chattering and disturbed:
+        spread = roundoff_spread(plant, controller, gains, sc, options, limits)
     np.testing.assert_array_equal(out.status[compared], ref.status[compared])
     np.testing.assert_allclose(out.t_fail[compared], ref.t_fail[compared], rtol=0, atol=1e-12)
     ok = (ref.status == st.OK) & stable
     for name, r in ref.metrics.items():
         k = out.metrics[name]
         assert k.shape == r.shape
-        if rtol != RTOL and name in CHATTER_METRICS:
-            continue
-        np.testing.assert_allclose(k[ok], r[ok], rtol=rtol, atol=1e-300, err_msg=name)
+        tol = RTOL * np.abs(r)
+        if spread is not None:
+            tol = np.fmax(tol, SENSITIVITY * spread[name])
+        assert_within(name, k, r, tol, ok)
         # Frozen (failed) elements: finite metrics, as the reference's.
         np.testing.assert_array_equal(np.isnan(k[compared]), np.isnan(r[compared]), err_msg=name)
     return ok
@@ -256,14 +305,19 @@ def test_recorded_trajectories_match_the_reference(plant, controller):
     ref = reference(plant, controller, gains, sc, record=True)
     out = compiled(plant, controller, gains, sc, record=True)
     np.testing.assert_array_equal(out.status, ref.status)
-    rtol = CHATTERING.get(controller.name, 1e-9)
+    spread = None
+    if controller.name in CHATTERING:
+        spread = roundoff_spread(plant, controller, gains, sc, record=True)
     assert set(out.trajectory) == set(ref.trajectory)
     for name, r in ref.trajectory.items():
         k = out.trajectory[name]
         assert k.shape == r.shape, name
         np.testing.assert_array_equal(np.isnan(k), np.isnan(r), err_msg=name)  # after failures
         scale = np.nanmax(np.abs(r)) if np.isfinite(r).any() else 1.0
-        np.testing.assert_allclose(k, r, rtol=rtol, atol=rtol * scale, err_msg=name)
+        tol = RTOL * np.fmax(np.abs(r), scale)
+        if spread is not None:
+            tol = np.fmax(tol, SENSITIVITY * spread[name])
+        assert_within(name, k, r, tol, np.isfinite(r))
     # Recording changes nothing else: the metrics are those of an unrecorded run.
     assert_identical(out, compiled(plant, controller, gains, sc))
 
