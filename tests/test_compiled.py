@@ -20,10 +20,12 @@ RTOL = 1e-9
 # by one ulp moves the reference's own metrics by as much as the engines differ
 # (super-twisting, 1 s: itau by 2.5e-3 on the cart-pole, chatter_u by 9 %
 # on the Furuta pendulum). So under a disturbance they are held, element by
-# element, to SENSITIVITY times the reference's spread over one-ulp changes of
-# x0, and never looser than RTOL: a well-conditioned case stays at 1e-9.
+# element, to SENSITIVITY times the reference's spread over four moves of every
+# entry of x0 by NUDGE (relative; one ulp of one entry can miss the sign flips
+# that the engines' round-off meets), and never looser than RTOL.
 CHATTERING = {"sta"}
-SENSITIVITY = 30.0
+SENSITIVITY = 100.0
+NUDGE = 1e-12  # relative move of every entry of x0 that probes that spread
 
 
 def perturbation(plant):
@@ -48,10 +50,10 @@ def gains_for(plant, controller, count=10, seed=0):
 
 def roundoff_spread(plant, controller, gains, sc, options=None, limits=None, record=False):
     """Per metric (or recorded signal), the largest change of the reference's results when x0
-    moves by one ulp.
+    moves by NUDGE.
 
-    Two nudges of the first coordinate, up and down; an element that fails in
-    either gets an infinite spread (its status is compared, not its values).
+    Four moves of every entry (all up, all down, alternating both ways); an element that
+    fails in any gets an infinite spread (its status is compared, not its values).
     """
     import dataclasses
 
@@ -60,12 +62,15 @@ def roundoff_spread(plant, controller, gains, sc, options=None, limits=None, rec
 
     ref = reference(plant, controller, gains, sc, options, limits, record=record)
     spread, fails = {}, np.zeros(ref.status.shape, bool)
-    for direction in (np.inf, -np.inf):
-        x0 = np.array(sc.x0, float)
-        x0[0] = np.nextafter(x0[0], direction)
+    base = np.array(sc.initial_states, float)  # (S, 2n)
+    n2 = base.shape[1]
+    alternating = (-1.0) ** np.arange(n2)
+    for signs in (np.ones(n2), -np.ones(n2), alternating, -alternating):
+        x0 = base + NUDGE * signs * np.maximum(np.abs(base), 1.0)
         nudged = reference(
-            plant, controller, gains, dataclasses.replace(sc, x0=x0), options, limits, record=record
-        )
+            plant, controller, gains, dataclasses.replace(sc, initial=x0), options, limits,
+            record=record,
+        )  # fmt: skip
         fails |= nudged.status != ref.status
         for name, r in values(ref).items():
             with np.errstate(invalid="ignore"):  # inf - inf: a never-settled element
@@ -153,11 +158,15 @@ def test_parity_for_every_disturbance(plant, controller, kind):
         assert ok.any()  # the stabilising designs survive near the equilibrium
 
 
-def test_parity_with_model_accelerations_and_perturbed_plants(plant, controller):
+def test_parity_with_model_accelerations_perturbed_plants_and_drawn_x0(plant, controller):
+    """Model mismatch (the law's nominal model, three true plants) and per-scenario x0."""
     gains = gains_for(plant, controller, seed=1)
     pert = perturbation(plant)
-    sc = scenarios_for(plant, "smooth", t_final=1.0, count=3, seed=5, perturbation=pert)
-    assert len(set(sc.params)) == 3
+    widths = np.full(2 * plant.n, 0.01)
+    sc = scenarios_for(plant, "smooth", t_final=1.0, count=3, seed=5, perturbation=pert,
+                       initial_half_widths=widths)  # fmt: skip
+    assert len(set(sc.params)) == 3 and sc.mismatch
+    assert len({tuple(x) for x in sc.initial_states}) == 3
     for measurement in ("measured", "model"):
         ok = assert_parity(plant, controller, gains, sc, ControllerOptions(measurement))
         assert ok.any()

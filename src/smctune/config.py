@@ -80,6 +80,12 @@ class DisturbanceConfig(Section):
     hold_interval: PositiveFloat = 0.5
 
 
+class InitialConfig(Section):
+    """``[scenario.initial]``: each scenario's x0 drawn uniformly within x0 ± half_widths."""
+
+    half_widths: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]]
+
+
 class ScenarioConfig(Section):
     """``[scenario]``: initial state, horizon, step, scenario count and failure limits.
 
@@ -95,6 +101,7 @@ class ScenarioConfig(Section):
     settle_band: PositiveFloat = 0.02
     disturbance: DisturbanceConfig = DisturbanceConfig()
     perturbation: dict[str, Annotated[float, Field(ge=0, lt=1)]] = {}
+    initial: InitialConfig | None = None  # None: every scenario starts at x0
 
     @field_validator("limits")
     @classmethod
@@ -148,11 +155,17 @@ class ControllerConfig(Section):
         return CONTROLLERS[self.name](**self.options())
 
 
+# CVaR level alpha: the worst 1 - alpha of the scenarios are averaged.
+Level = Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)]
+
+
 class ObjectivesConfig(Section):
     """``[objectives]``: which ITAE metrics to minimise and how scenarios combine."""
 
     names: list[str] | None = None  # None: itae_ of every coordinate
-    aggregate: Literal["mean", "max"] = "mean"
+    # over scenarios: mean, max (worst case) or cvar (the mean of the worst 1 - cvar_level)
+    aggregate: Literal["mean", "max", "cvar"] = "mean"
+    cvar_level: Level = 0.9
 
 
 class ConstraintsConfig(Section):
@@ -168,7 +181,9 @@ class ConstraintsConfig(Section):
     settling_time_max: PositiveFloat | None = None
     # 1/s: require max Re of the linearised sliding dynamics <= -margin; not in the paper
     zero_dynamics_margin: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
-    aggregate: Literal["mean", "max"] = "max"
+    # itau, umax, final error and late excursion over scenarios: as [objectives] aggregate
+    aggregate: Literal["mean", "max", "cvar"] = "max"
+    cvar_level: Level = 0.9
 
 
 Bound = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]
@@ -271,6 +286,10 @@ class Config(Section):
         names = self.variable_names
         if len(self.scenario.x0) != 2 * n:
             raise _at("scenario.x0", f"needs {2 * n} entries for plant {plant.name!r}")
+        initial = self.scenario.initial
+        if initial is not None and len(initial.half_widths) != 2 * n:
+            why = f"needs {2 * n} entries (one per state of {plant.name!r}, in x0's order)"
+            raise _at("scenario.initial.half_widths", why)
         coords = [c.name for c in plant.coordinates]
         for key in self.scenario.limits:
             if key not in coords:
@@ -349,11 +368,17 @@ class Config(Section):
         """SHA-256 of what defines a run's results (what resume compares).
 
         Left out: ``[execution]`` and ``[archive]`` (where and how it runs: any
-        backend gives the same archive) and ``algorithm.generations`` (a run
-        can be extended).
+        backend gives the same archive), ``algorithm.generations`` (a run
+        can be extended), a ``cvar_level`` that no ``cvar`` aggregate uses and
+        an absent ``[scenario.initial]``.
         """
         data = self.model_dump(mode="json", exclude={"execution", "archive"})
         data["algorithm"].pop("generations")
+        for section in ("objectives", "constraints"):  # a CVaR level matters only for cvar
+            if data[section]["aggregate"] != "cvar":
+                data[section].pop("cvar_level")
+        if data["scenario"]["initial"] is None:  # as before the option existed
+            data["scenario"].pop("initial")
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 

@@ -31,8 +31,12 @@ class Setup:
     objectives: tuple[str, ...]
     objective_aggregate: str
     constraint_aggregate: str
+    objective_level: float  # CVaR levels, used by the ``cvar`` aggregate
+    constraint_level: float
     linearisation: tuple[np.ndarray, np.ndarray]  # A (2n, 2n), b (2n,) at the equilibrium
     space: DecisionSpace  # the controller's variables as searched
+    # The distinct true plants' linearisations when the scenarios perturb the plant, else ().
+    true_linearisations: tuple = ()
 
     @property
     def gain_names(self) -> list[str]:
@@ -50,8 +54,18 @@ class Setup:
         return [*self.metric_names, "zero_dyn_max_re"]
 
     def zero_dynamics(self, gains: np.ndarray) -> np.ndarray:
-        """Largest real part (1/s) of each candidate's linearised closed loop (P,)."""
-        return self.controller.zero_dynamics(*self.linearisation, gains)
+        """Largest real part (1/s) of each candidate's linearised closed loop (P,).
+
+        Under model mismatch, the worst over the scenarios' true plants, with
+        the law designed on the nominal one.
+        """
+        if not self.true_linearisations:
+            return self.controller.zero_dynamics(*self.linearisation, gains)
+        each = [
+            self.controller.true_zero_dynamics(self.linearisation, true, gains)
+            for true in self.true_linearisations
+        ]
+        return np.max(each, axis=0)  # NaN (no sliding dynamics) anywhere stays NaN
 
 
 def disturbance_spec(cfg: Config, plant: Plant) -> DisturbanceSpec:
@@ -79,6 +93,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         count=sc.count,
         seed=sc.disturbance.seed,
         perturbation=dict(sc.perturbation),
+        initial_half_widths=None if sc.initial is None else sc.initial.half_widths,
     )
     limits = Limits(
         coordinate=tuple(float(sc.limits[c]) for c in plant.coordinate_names),
@@ -96,9 +111,23 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         objectives=tuple(cfg.objective_names),
         objective_aggregate=cfg.objectives.aggregate,
         constraint_aggregate=cfg.constraints.aggregate,
+        objective_level=cfg.objectives.cvar_level,
+        constraint_level=cfg.constraints.cvar_level,
         linearisation=linearise(plant),
         space=cfg.space(),
+        true_linearisations=true_linearisations(plant, scenarios),
     )
+
+
+def true_linearisations(plant: Plant, scenarios: Scenarios) -> tuple:
+    """(A, b) of each distinct true plant of the scenarios, when they perturb it; else ()."""
+    if not scenarios.mismatch:
+        return ()
+    distinct = []
+    for p in scenarios.params:
+        if p not in distinct:
+            distinct.append(p)
+    return tuple(linearise(plant, params=p) for p in distinct)
 
 
 def simulate(setup: Setup, gains: np.ndarray, record: bool = False, **engine_options) -> SimResult:
@@ -125,6 +154,8 @@ def aggregate(setup: Setup, result: SimResult) -> dict[str, np.ndarray]:
         setup.objectives,
         setup.objective_aggregate,
         setup.constraint_aggregate,
+        setup.objective_level,
+        setup.constraint_level,
     )
 
 

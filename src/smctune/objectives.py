@@ -112,8 +112,38 @@ def final_errors(q_final: np.ndarray) -> np.ndarray:
 # -- over the scenarios of one candidate --------------------------------------------
 
 
-def _reduce(values: np.ndarray, how: str) -> np.ndarray:
-    return values.mean(axis=1) if how == "mean" else values.max(axis=1)
+# Metrics that the constraints bound: combined over scenarios by ``constraints.aggregate``.
+CONSTRAINED = ("itau", "umax", "final_error", "late_peak")
+
+
+def cvar(values: np.ndarray, level: float) -> np.ndarray:
+    """CVaR at ``level`` α over the last axis: the mean of the worst (1 - α) of S values.
+
+    With equally likely scenarios, (1 - α) S values are averaged from the
+    largest down, the last one with the fractional weight that is left, so α =
+    0 gives the mean and α close to 1 the maximum.  values (..., S) -> (...).
+    """
+    values = np.asarray(values, dtype=float)
+    S = values.shape[-1]
+    m = (1.0 - level) * S
+    if level == 0.0:
+        return values.mean(axis=-1)
+    if m <= 1.0:  # the worst scenario alone
+        return values.max(axis=-1)
+    worst = -np.sort(-values, axis=-1)  # descending
+    weights = np.clip(m - np.arange(S), 0.0, 1.0)  # 1, ..., 1, frac, 0, ...
+    return (worst[..., weights > 0] * weights[weights > 0]).sum(axis=-1) / weights.sum()
+
+
+def reduce_scenarios(values: np.ndarray, how: str, level: float = 0.9) -> np.ndarray:
+    """Combine per-scenario values (P, S) into (P,): ``mean``, ``max`` or ``cvar`` at ``level``."""
+    if how == "mean":
+        return values.mean(axis=1)
+    if how == "max":
+        return values.max(axis=1)
+    if how == "cvar":
+        return cvar(values, level)
+    raise ValueError(f"unknown aggregate {how!r}: mean, max or cvar")
 
 
 def aggregate(
@@ -123,21 +153,26 @@ def aggregate(
     objectives,
     objective_aggregate: str,
     constraint_aggregate: str,
+    objective_level: float = 0.9,
+    constraint_level: float = 0.9,
 ) -> dict[str, np.ndarray]:
     """Per-candidate columns (P,) from per-scenario results (P, S).
 
+    Objectives combine by ``objective_aggregate``, the constrained metrics
+    (:data:`CONSTRAINED`) by ``constraint_aggregate`` (each ``mean``, ``max``
+    or ``cvar`` at its level); every other metric by its worst case.
     Returns every metric, ``status`` (of the earliest failure, ``ok`` if none)
     and ``t_fail`` (the earliest failure time, NaN if none).
     """
     out = {}
     for name, values in metrics.items():
         if name in objectives:
-            how = objective_aggregate
-        elif name in ("itau", "umax"):
-            how = constraint_aggregate
+            how, level = objective_aggregate, objective_level
+        elif name in CONSTRAINED:
+            how, level = constraint_aggregate, constraint_level
         else:
-            how = "max"
-        out[name] = _reduce(values, how)
+            how, level = "max", 0.0
+        out[name] = reduce_scenarios(values, how, level)
     t_fail = np.where(np.isnan(t_fail), np.inf, t_fail)
     first = np.argmin(t_fail, axis=1)
     rows = np.arange(t_fail.shape[0])

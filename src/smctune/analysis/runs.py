@@ -9,6 +9,7 @@ whole trajectory of each, as one :class:`Response` per gain set.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ from smctune import evaluation
 from smctune import status as st
 from smctune.archive.rundir import RunDir
 from smctune.errors import UserError
+from smctune.execution.chunks import scenario_subset
 from smctune.gains import from_gain_set
 from smctune.tuning.front import hypervolume, non_dominated, pick_row, reference_point
 
@@ -423,16 +425,18 @@ def simulate(
         raise UserError(f"scenario {scenario}: the config has scenarios 0..{count - 1}")
     names = setup.gain_names
     X = table[names].to_numpy(dtype=float)
-    res = evaluation.simulate(setup, X, record=True)
+    zero_dyn = setup.zero_dynamics(X)  # over every scenario's true plant
+    # Only that scenario is simulated (drawn per scenario, it is the same alone).
+    one = scenario_subset(setup.scenarios, slice(scenario, scenario + 1))
+    res = evaluation.simulate(dataclasses.replace(setup, scenarios=one), X, record=True)
     tr = res.trajectory
-    zero_dyn = setup.zero_dynamics(X)
     condition = describe_condition(cfg)
     out = []
     extra = [k for k in tr if k not in ("t", "x", "u", "d")]
     for p, label in enumerate(table.index):
-        metrics = {m: float(res.metrics[m][p, scenario]) for m in setup.metric_names}
-        metrics["status"] = st.NAMES[int(res.status[p, scenario])]
-        metrics["t_fail"] = float(res.t_fail[p, scenario])
+        metrics = {m: float(res.metrics[m][p, 0]) for m in setup.metric_names}
+        metrics["status"] = st.NAMES[int(res.status[p, 0])]
+        metrics["t_fail"] = float(res.t_fail[p, 0])
         metrics["zero_dyn_max_re"] = float(zero_dyn[p])
         out.append(
             Response(
@@ -442,10 +446,10 @@ def simulate(
                 gains=pd.Series(X[p], index=names),
                 metrics=pd.Series(metrics, dtype=object),
                 t=tr["t"],
-                x=tr["x"][p, scenario],
-                u=tr["u"][p, scenario],
-                series={k: tr[k][p, scenario] for k in extra},
-                d=tr["d"][scenario],
+                x=tr["x"][p, 0],
+                u=tr["u"][p, 0],
+                series={k: tr[k][p, 0] for k in extra},
+                d=tr["d"][0],
                 coordinates=setup.plant.coordinate_names,
                 units=setup.plant.units,
                 input_unit=setup.plant.input.unit,

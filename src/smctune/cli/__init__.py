@@ -15,7 +15,7 @@ import sys
 
 from smctune.errors import UserError
 
-SUBCOMMANDS = ("simulate", "report", "bench", "plants", "controllers", "compare")
+SUBCOMMANDS = ("simulate", "report", "bench", "plants", "controllers", "compare", "validate")
 
 
 class Parser(argparse.ArgumentParser):

@@ -160,6 +160,16 @@ class Controller:
         """
         raise NotImplementedError
 
+    def true_zero_dynamics(self, nominal, true, gains) -> np.ndarray:
+        """Like :meth:`zero_dynamics`, for a law designed on the ``nominal`` (A, b) that acts
+        on a true plant linearised as ``true`` (A, b).
+
+        By default the sliding dynamics of the surface on the true plant: a
+        sliding mode, once enforced, follows the plant, not the law's model.  A
+        family whose gains are computed from the model (an LQR's K) overrides it.
+        """
+        return self.zero_dynamics(*true, gains)
+
     def linear_designs(self, plant, lo, hi, count, rng) -> list:
         """Up to ``count`` decision vectors within [lo, hi] from designs on the linearised plant.
 

@@ -73,7 +73,12 @@ u = -K x   (A, b: the nominal plant linearised at its equilibrium)
 
     def zero_dynamics(self, A, b, gains):
         """The largest real part of A - b K: negative whenever the Riccati solve succeeded."""
-        K = np.column_stack(list(self.derive(gains, A, b).values()))
+        return self.true_zero_dynamics((A, b), (A, b), gains)
+
+    def true_zero_dynamics(self, nominal, true, gains):
+        """The largest real part of A_true - b_true K, K designed on the nominal (A, b)."""
+        K = np.column_stack(list(self.derive(gains, *nominal).values()))
+        A, b = true
         out = np.full(len(K), np.nan)
         ok = np.isfinite(K).all(axis=1)
         if ok.any():

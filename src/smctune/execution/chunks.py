@@ -19,8 +19,12 @@ def candidate_blocks(n: int, n_chunks: int) -> list[slice]:
 
 def scenario_subset(scenarios: Scenarios, block: slice) -> Scenarios:
     """The scenarios in ``block`` (their draws are unchanged: they were made per scenario)."""
+    initial = None if scenarios.initial is None else scenarios.initial[block]
     return dataclasses.replace(
-        scenarios, disturbance=scenarios.disturbance[block], params=scenarios.params[block]
+        scenarios,
+        disturbance=scenarios.disturbance[block],
+        params=scenarios.params[block],
+        initial=initial,
     )
 
 
@@ -37,6 +41,7 @@ def short_setup(setup, steps: int):
         disturbance=np.ascontiguousarray(sc.disturbance[:1, : 2 * steps + 1]),
         params=sc.params[:1],
         n_steps=steps,
+        initial=None if sc.initial is None else sc.initial[:1],
     )
     return dataclasses.replace(setup, scenarios=short)
 

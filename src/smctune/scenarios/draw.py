@@ -18,6 +18,7 @@ from smctune.scenarios.disturbance import DisturbanceSpec, half_step_times, samp
 
 DISTURBANCE_STREAM = 0
 PERTURBATION_STREAM = 1
+INITIAL_STREAM = 2
 
 
 @dataclass(frozen=True)
@@ -27,7 +28,7 @@ class Scenarios:
     Attributes
     ----------
     x0 : ndarray (2n,)
-        Initial state.
+        Nominal initial state.
     dt : float
         RK4 step (s).
     n_steps : int
@@ -35,7 +36,12 @@ class Scenarios:
     disturbance : ndarray (S, 2N+1, n)
         d on the half-step grid.
     params : list of plant Params, length S
-        Each scenario's (possibly perturbed) physical parameters.
+        Each scenario's (possibly perturbed) physical parameters: its true plant.
+    mismatch : bool
+        Whether some scenario of the whole set, as drawn, has a true plant other
+        than the nominal one (the controllers' model).  A property of the set, so
+        that a subset of it (a chunk of a distributed run) is simulated by the
+        same arithmetic.
     """
 
     x0: np.ndarray
@@ -43,6 +49,15 @@ class Scenarios:
     n_steps: int
     disturbance: np.ndarray
     params: list
+    mismatch: bool = False
+    initial: np.ndarray | None = None  # (S, 2n) each scenario's own x0, when drawn
+
+    @property
+    def initial_states(self) -> np.ndarray:
+        """Each scenario's initial state (S, 2n)."""
+        if self.initial is not None:
+            return self.initial
+        return np.broadcast_to(self.x0, (self.count, self.x0.size))
 
     @property
     def count(self) -> int:
@@ -75,28 +90,39 @@ def build_scenarios(
     count: int = 1,
     seed: int = 0,
     perturbation: dict[str, float] | None = None,
+    initial_half_widths=None,
 ) -> Scenarios:
-    """Draw ``count`` scenarios for ``plant`` from one root ``seed``."""
+    """Draw ``count`` scenarios for ``plant`` from one root ``seed``.
+
+    Scenario j draws from its own streams (its disturbance, its plant
+    perturbation, its initial state), so it does not depend on ``count``.
+    ``initial_half_widths`` (2n,): x0 of scenario j is x0 + h U(-1, 1) per
+    entry; None starts every scenario at x0.
+    """
     times = half_step_times(t_final, dt)
-    dist, params = [], []
+    x0 = np.asarray(x0, dtype=float)
+    dist, params, starts = [], [], []
     for j in range(count):
-        rng_d = np.random.default_rng(
-            np.random.SeedSequence(seed, spawn_key=(j, DISTURBANCE_STREAM))
-        )
-        dist.append(sample(spec, times, rng_d))
+
+        def stream(kind, j=j):  # scenario j's own generator for one kind of draw
+            return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(j, kind)))
+
+        dist.append(sample(spec, times, stream(DISTURBANCE_STREAM)))
         p = plant.params
         if perturbation:
-            rng_p = np.random.default_rng(
-                np.random.SeedSequence(seed, spawn_key=(j, PERTURBATION_STREAM))
-            )
-            p = perturb_params(p, perturbation, rng_p)
+            p = perturb_params(p, perturbation, stream(PERTURBATION_STREAM))
         params.append(p)
+        if initial_half_widths is not None:
+            h = np.asarray(initial_half_widths, dtype=float)
+            starts.append(x0 + h * stream(INITIAL_STREAM).uniform(-1.0, 1.0, x0.size))
     return Scenarios(
-        x0=np.asarray(x0, dtype=float),
+        x0=x0,
         dt=float(dt),
         n_steps=int(round(t_final / dt)),
         disturbance=np.stack(dist),
         params=params,
+        mismatch=any(p != plant.params for p in params),
+        initial=np.array(starts) if starts else None,
     )
 
 

@@ -2,12 +2,17 @@
 candidates x scenarios.
 
 The closed-loop state of an element is z = [x (2n), controller states].  Per
-RK4 stage (:func:`closed_loop`): the plant's f and b (generated equations,
-Gaussian elimination), the law's u, the accelerations, the seen x' (with or
-without the disturbance, ``options.measurement``), the projections of f' and
-b' when the law asks for them (exact, by forward-mode dual numbers), and the
-law's rates.  Metrics are accumulated while integrating (:mod:`smctune.objectives`),
-so nothing of size N is kept unless a trajectory is asked for.  An element
+RK4 stage (:meth:`Loop.rhs`): the true plant's f and b (generated equations,
+Gaussian elimination) and, under model mismatch, the nominal model's; the law's
+u from the nominal model; the true accelerations; the seen x' (the true one, or
+the nominal model's without the disturbance, ``options.measurement``); the
+projections of the nominal f' and b' when the law asks for them (exact, by
+forward-mode dual numbers); and the law's rates.  The law never sees the true
+plant's parameters: a scenario whose parameters are perturbed
+(``[scenario.perturbation]``) is a plant the controller does not know.
+
+Metrics are accumulated while integrating (:mod:`smctune.objectives`), so
+nothing of size N is kept unless a trajectory is asked for.  An element
 that fails is frozen at its last valid state, gets a status and ``t_fail``,
 and is dropped from the arrays that are integrated, so it never affects the
 rest of the batch.  This module is the readable definition that the compiled
@@ -51,15 +56,23 @@ class Loop:
     ----------
     plant, controller : the plant and the control family.
     gains : ndarray (E, n_var), per element.
-    params : the plant's Params with fields per element (:func:`stack_params`).
+    params : the true plant's Params with fields per element (:func:`stack_params`).
     options : ControllerOptions.
+    mismatch : bool
+        Whether some element's true parameters differ from the nominal
+        ``plant.params``, which are the law's model; when False the law's
+        f and b are the plant's own, computed once.
     derived : dict of ndarray (E,), optional
         The family's derived constants per element (an LQR's K), when the
         caller computed them already; else computed here.
     """
 
-    def __init__(self, plant: Plant, controller: Controller, gains, params, options, derived=None):
+    def __init__(
+        self, plant: Plant, controller: Controller, gains, params, options, derived=None,
+        mismatch=False,
+    ):  # fmt: skip
         self.plant, self.params, self.options = plant, params, options
+        self.mismatch = bool(mismatch)
         self.n = plant.n
         self.law = controller.equations(plant.n)
         columns = [np.asarray(gains[:, j]) for j in range(gains.shape[1])]
@@ -90,24 +103,30 @@ class Loop:
             return zs[self.u_state]
         return np.broadcast_to(self.law.control(x, f, b, zs, self.gains, self.init, t), x[0].shape)
 
+    def _models(self, x):
+        """(f, b) of the true plant and (f, b) of the law's nominal model at states x."""
+        true = self.plant.f_b_lists(x, self.params)
+        return true, (self.plant.f_b_lists(x) if self.mismatch else true)
+
     def start(self, z0, d0) -> None:
         """Fix the law's t = 0 constants (``init``) from the initial states z0 and d(0)."""
         n = self.n
         x, zs = z0[:, : 2 * n], tuple(z0[:, 2 * n + j] for j in range(z0.shape[1] - 2 * n))
         xs = tuple(x[:, j] for j in range(2 * n))
-        f, b = self.plant.f_b_lists(x, self.params)
+        (ft, bt), (f, b) = self._models(x)
         with np.errstate(all="ignore"):  # a singular law (B = 0) fails at its first step
             u = self.control(xs, f, b, zs, 0.0)
-            seen = self._seen(x, f, b, u, d0)
+            true = interleave(x, [ft[i] + bt[i] * u + d0[..., i] for i in range(n)])
+            seen = self._seen(x, f, b, u, true)
             xd = tuple(seen[:, j] for j in range(2 * n))
             values = self.law.initial(xs, xd, f, b, zs, self.gains, 0.0)
         self.init = tuple(np.broadcast_to(v, x.shape[:1]).astype(float) for v in values)
 
-    def _seen(self, x, f, b, u, d):
-        model = [f[i] + b[i] * u for i in range(self.n)]
+    def _seen(self, x, f, b, u, true):
+        """The x' the law sees: the true one, measured, or the nominal model's (no d)."""
         if self.options.measurement == "measured":
-            return interleave(x, [model[i] + d[..., i] for i in range(self.n)])
-        return interleave(x, model)
+            return true
+        return interleave(x, [f[i] + b[i] * u for i in range(self.n)])
 
     def rhs(self, z, t, d):
         """Right-hand side of the closed loop.
@@ -130,14 +149,14 @@ class Loop:
         x = z[:, : 2 * n]
         zs = tuple(z[:, 2 * n + j] for j in range(z.shape[1] - 2 * n))
         xs = tuple(x[:, j] for j in range(2 * n))
-        f, b = self.plant.f_b_lists(x, self.params)
+        (ft, bt), (f, b) = self._models(x)
         u = self.control(xs, f, b, zs, t)
-        true = interleave(x, [f[i] + b[i] * u + d[:, i] for i in range(n)])
-        seen = true if self.options.measurement == "measured" else self._seen(x, f, b, u, d)
+        true = interleave(x, [ft[i] + bt[i] * u + d[:, i] for i in range(n)])
+        seen = self._seen(x, f, b, u, true)
         pf = pb = 0.0
-        if self.law.NEEDS_PROJECTIONS:
+        if self.law.NEEDS_PROJECTIONS:  # of the nominal model, along the seen x'
             w = self.law.weights(xs, self.gains)
-            _, _, fdot, bdot = self.plant.f_b_dot(x, seen, self.params)
+            _, _, fdot, bdot = self.plant.f_b_dot(x, seen)
             pf, pb = _dot(w, fdot.T), _dot(w, bdot.T)
         xd = tuple(seen[:, j] for j in range(2 * n))
         rates, B, scale, signals, udot = self.law.rates(
@@ -158,8 +177,18 @@ class Loop:
         if self.u_state is not None:
             return zs[self.u_state]
         x = z[:, : 2 * n]
-        f, b = self.plant.f_b_lists(x, self.params)
+        f, b = self.plant.f_b_lists(x)  # the nominal model
         return self.control(tuple(x[:, j] for j in range(2 * n)), f, b, zs, t)
+
+
+def has_mismatch(plant: Plant, scenarios: Scenarios) -> bool:
+    """Whether the law's nominal model and the true plants are evaluated apart.
+
+    So when the scenarios were drawn with a mismatch (even if this subset of
+    them holds none), or when some scenario's true plant differs from the
+    nominal one.
+    """
+    return scenarios.mismatch or any(p != plant.params for p in scenarios.params)
 
 
 def _take_params(params, index):
@@ -229,9 +258,11 @@ def simulate(
         derived = {k: np.asarray(v, float)[cand]
                    for k, v in controller.derive(gains, *linearise(plant)).items()}  # fmt: skip
     params = stack_params(scenarios.params, scen)
-    loop = Loop(plant, controller, gains[cand], params, options, derived=derived)
+    loop = Loop(
+        plant, controller, gains[cand], params, options, derived, has_mismatch(plant, scenarios)
+    )
     z = np.zeros((E, nz))
-    z[:, : 2 * n] = scenarios.x0
+    z[:, : 2 * n] = scenarios.initial_states[scen]
     loop.start(z, D[scen, 0])
     with np.errstate(all="ignore"):  # as in start()
         u = loop.output(z, 0.0)

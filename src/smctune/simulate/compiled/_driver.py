@@ -22,7 +22,7 @@ from smctune.plants import Plant
 from smctune.plants.linear import linearise
 from smctune.scenarios import Scenarios, stack_params
 from smctune.simulate.compiled._layout import LANES, N_METRICS_EXTRA, NZ, U_ROW
-from smctune.simulate.reference import Loop
+from smctune.simulate.reference import Loop, has_mismatch
 from smctune.simulate.types import ControllerOptions, Limits, SimResult
 
 
@@ -33,19 +33,25 @@ def _engine_sources() -> tuple[str, ...]:
     return tuple(parts + versions("numba", "llvmlite"))
 
 
-def kernel_key(plant: Plant, controller: Controller) -> str:
+def kernel_key(plant: Plant, controller: Controller, mismatch: bool = False) -> str:
     """Digest of everything the pair's generated kernel depends on."""
-    return digest([plant.definition_key(), controller.definition_key(plant.n), *_engine_sources()])
+    parts = [plant.definition_key(), controller.definition_key(plant.n), *_engine_sources()]
+    return digest([*parts, f"mismatch={mismatch}"])
 
 
-def kernel_for(plant: Plant, controller: Controller):
-    """The generated kernel module of the pair (generated and compiled on first use)."""
+def kernel_for(plant: Plant, controller: Controller, mismatch: bool = False):
+    """The generated kernel module of the pair (generated and compiled on first use).
+
+    ``mismatch``: the variant whose law uses the nominal model while the true
+    plant differs (a second evaluation of M, h and e per stage); compiled only
+    for runs that perturb the plant.
+    """
     from smctune.simulate.compiled.generate import kernel_source  # sympy: only on a miss
 
     return load_generated(
-        f"kernel_{plant.name}_{controller.name}",
-        kernel_key(plant, controller),
-        lambda: kernel_source(plant, controller),
+        f"kernel_{plant.name}_{controller.name}{'_mismatch' if mismatch else ''}",
+        kernel_key(plant, controller, mismatch),
+        lambda: kernel_source(plant, controller, mismatch=mismatch),
     )
 
 
@@ -81,6 +87,7 @@ def simulate(
     compact: bool = True,
     threads: int | None = None,
     stats: dict | None = None,
+    mismatch: bool | None = None,
 ) -> SimResult:
     """Simulate every candidate under every scenario, as the reference engine does.
 
@@ -101,6 +108,10 @@ def simulate(
         not depend on it.
     stats : dict, optional
         Filled with ``units`` (work units at the start) and ``compactions``.
+    mismatch : bool, optional
+        Use the kernel whose law evaluates the nominal model apart from the
+        true plant.  By default, when some scenario's plant differs from the
+        nominal one; forcing it on where none does gives the same results.
 
     Returns
     -------
@@ -109,7 +120,9 @@ def simulate(
     """
     options = options or ControllerOptions()
     limits = limits or Limits.of(plant)
-    kernel = kernel_for(plant, controller)
+    if mismatch is None:
+        mismatch = has_mismatch(plant, scenarios)
+    kernel = kernel_for(plant, controller, mismatch)
     lay = kernel.LAYOUT
     n, dt, N = plant.n, scenarios.dt, scenarios.n_steps
     gains = np.atleast_2d(np.asarray(gains, dtype=float))
@@ -118,8 +131,8 @@ def simulate(
         raise ValueError(f"gains must have shape (P, {len(names)}), got {gains.shape}")
     P, S = gains.shape[0], scenarios.count
     nz = lay[NZ]
-    x0 = np.zeros(nz)
-    x0[: 2 * n] = np.broadcast_to(np.asarray(scenarios.x0, float), (2 * n,))
+    x0 = np.zeros((S, nz))  # each scenario's initial state, the law's states 0
+    x0[:, : 2 * n] = scenarios.initial_states
     D = np.array(scenarios.disturbance, dtype=float)
 
     # The law's t = 0 constants by the reference's own code, element order as the reference.
@@ -130,23 +143,27 @@ def simulate(
         derived = controller.derive(gains, *linearise(plant))
     per_element = {k: np.asarray(v, float)[cand] for k, v in derived.items()} or None
     params = stack_params(scenarios.params, scen)
-    loop = Loop(plant, controller, gains[cand], params, options, derived=per_element)
+    loop = Loop(plant, controller, gains[cand], params, options, per_element, mismatch)
     n_rates = 2 * n + len(controller.states)
-    loop.start(np.broadcast_to(x0[:n_rates], (P * S, n_rates)).copy(), D[scen, 0])
+    loop.start(x0[scen, :n_rates].copy(), D[scen, 0])
     ini = {k: v.reshape(P, S).T for k, v in zip(loop.law.INIT, loop.init, strict=True)}
 
     k_scen = stack_params(scenarios.params, np.arange(S)).resolved()
-    cst = np.ascontiguousarray(_columns(kernel.scenario_constants(k_scen), (1, S))[0].T)
+    k_nom = plant.params.resolved()
+    cst = _columns(kernel.scenario_constants(k_scen, k_nom), (1, S))[0].T
+    cst = np.ascontiguousarray(cst)
     g = {name: gains[None, :, j] for j, name in enumerate(names)}
     g |= {k: np.asarray(v, float)[None] for k, v in derived.items()}
     k_elem = {key: np.asarray(v, float).reshape(-1, 1) for key, v in k_scen.items()}
-    lanes = np.ascontiguousarray(_columns(kernel.lane_constants(g, ini, k_elem), (S, P)))
+    lanes = kernel.lane_constants(g, ini, k_elem, k_nom)
+    lanes = np.ascontiguousarray(_columns(lanes, (S, P)))
 
     units = np.asarray(plant.units)
     lim = np.asarray(limits.coordinate, dtype=float)
     lim_angle = np.where(units == "rad", lim, np.inf)
     lim_rail = np.where(units == "m", lim, np.inf)
-    last_out0 = 0.0 if (np.abs(x0[0 : 2 * n : 2]) > limits.settle_band).any() else -1.0
+    outside = (np.abs(x0[:, 0 : 2 * n : 2]) > limits.settle_band).any(axis=1)
+    last_out0 = np.where(outside, 0.0, -1.0)  # (S,)
     settle_after = float(obj.settle_deadline(limits.settle_after, N, dt))
 
     z_out = np.empty((S, nz, P))

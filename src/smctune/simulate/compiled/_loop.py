@@ -169,7 +169,8 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
 
     Lanes past m are padding: copies of the first lane, never alive, never
     stored (idx -1).  idx (LANES,) receives each lane's candidate; lanes
-    (S, n_lane, P) holds every element's constants.
+    (S, n_lane, P) holds every element's constants, x0 (S, NZ) and last_out0
+    (S,) each scenario's initial state and its initial settling mark.
     """
     L = LANES
     n = lay[N]
@@ -184,7 +185,7 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
         w[t_fail + p] = np.nan
         w[lay[TIME] * L + p] = np.nan
         w[lay[UDOT] * L + p] = 0.0
-        w[met + (n + 6) * L + p] = last_out0
+        w[met + (n + 6) * L + p] = last_out0[s]
         w[met + (n + 7) * L + p] = 0.0
     for i in range(n):
         for p in range(L):
@@ -192,7 +193,7 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
             w[lay[LIM_R] * L + i * L + p] = lim_rail[i]
     for j in range(lay[NZ]):
         for p in range(L):
-            w[lay[ZA] * L + j * L + p] = x0[j]
+            w[lay[ZA] * L + j * L + p] = x0[s, j]
 
 
 @njit(inline="always")

@@ -72,6 +72,7 @@ LANE_ROWS = {lane_rows!r}
 STATES = {states!r}
 SIGNALS = {signals!r}
 HAS_UDOT = {has_udot}
+MISMATCH = {mismatch}
 
 '''
 
@@ -94,20 +95,24 @@ def _sym(name):
     return sp.Symbol(name, real=True)
 
 
-def kernel_source(plant: Plant, controller: Controller, solver: str = "adjugate") -> str:
+def kernel_source(
+    plant: Plant, controller: Controller, solver: str = "adjugate", mismatch: bool = False
+) -> str:
     """Source text of the compiled closed loop of ``plant`` under ``controller``.
 
     ``solver``: ``adjugate`` (closed-form inverse, one division) or ``ldl``
-    (triangular factorisation); both work for any n.
+    (triangular factorisation); both work for any n.  ``mismatch``: the law's
+    model (the nominal parameters, ``kn``) differs from the true plant (``k``),
+    so M, h and e are evaluated for both; otherwise once.
     """
-    return _PairKernel(plant, controller, solver).source()
+    return _PairKernel(plant, controller, solver, mismatch).source()
 
 
 class _PairKernel:
     """The symbols, loops and layout of one pair's kernel."""
 
-    def __init__(self, plant: Plant, controller: Controller, solver: str):
-        self.plant, self.controller = plant, controller
+    def __init__(self, plant: Plant, controller: Controller, solver: str, mismatch: bool):
+        self.plant, self.controller, self.mismatch = plant, controller, mismatch
         n = self.n = plant.n
         self.model = model = derive(plant)
         self.sig, self.law = build_law(controller, n)
@@ -121,53 +126,75 @@ class _PairKernel:
         self.AT = [_sym(f"AT{i}") for i in range(n)]  # true ones, with d
         self.D = [_sym(f"d{i}") for i in range(n)]
         self.MEAS = _sym("MEAS")  # 1.0: the law sees the true accelerations, 0.0: the model's
+        self.MODEL = _sym("MODEL")  # 1.0 - MEAS
         self.trig = trig_terms(model, [*model.M, *model.h, *model.e])
-        self.params = {p: _sym(f"P_{p.name}") for p in model.params}
+        self.params = {p: _sym(f"P_{p.name}") for p in model.params}  # the true plant's
+        # The law's model: the nominal parameters, or the true ones when they are the same.
+        self.nominal = {p: _sym(f"PN_{p.name}") for p in model.params} if mismatch else self.params
         X = self.X
-        self.rename = {model.q[i]: X[2 * i] for i in range(n)}
-        self.rename |= {model.qd[i]: X[2 * i + 1] for i in range(n)} | self.params
+        states = {model.q[i]: X[2 * i] for i in range(n)}
+        states |= {model.qd[i]: X[2 * i + 1] for i in range(n)}
+        self.rename = states | self.params
+        self.model_rename = states | self.nominal
         self.variables = [*X, *self.AS, *(t.sin for t in self.trig), *(t.cos for t in self.trig)]
         self.lane_symbols = set(self.sig.gains.values()) | set(self.sig.init.values())
-        self.hoisted = Hoisted(set(self.params.values()), self.lane_symbols)
+        self.hoisted = Hoisted(set(self.params.values()) | set(self.nominal.values()),
+                               self.lane_symbols)  # fmt: skip
         self._values(solver)
         self._law_inputs()
         self.loops = self._loops()
 
     # -- expressions ---------------------------------------------------------------------
-    def plant_expr(self, expr):
+    def plant_expr(self, expr, rename=None):
         """A plant expression as a polynomial in the state, trig and acceleration symbols,
         whose coefficients (plant parameters only) each become one hoisted constant.
+
+        ``rename`` maps the plant's symbols (default: to the law's model).
         """
-        expr = in_trig_symbols(expr, self.trig).xreplace(self.rename)
+        expr = in_trig_symbols(expr, self.trig).xreplace(rename or self.model_rename)
         v = self.variables
         terms = sp.Poly(expr, *v).terms() if expr.free_symbols else [((), expr)]
         return sp.Add(*(c * sp.Mul(*(x**k for x, k in zip(v, m, strict=False))) for m, c in terms))
 
-    def _values(self, solver):
-        """M, h, e, the solves, u (when it is not a state) and the accelerations."""
-        n, model = self.n, self.model
-        upper = [(i, j) for i in range(n) for j in range(i, n)]
-        block = {f"M{i}{j}": model.M[i, j] for i, j in upper}
-        block |= {f"H{i}": model.h[i] for i in range(n)}
-        block |= {f"EV{i}": model.e[i] for i in range(n)}
+    def _block(self, tag, rename, solver, kept):
+        """M, h and e with the plant's symbols renamed by ``rename``, and a solver with that M.
+
+        Returns the solver, -h and e; the expressions to compute go into ``kept``.
+        """
+        n, model, value = self.n, self.model, {}
+        block = {f"M{tag}{i}{j}": model.M[i, j] for i, j in self.upper}
+        block |= {f"H{tag}{i}": model.h[i] for i in range(n)}
+        block |= {f"EV{tag}{i}": model.e[i] for i in range(n)}
         names = list(block)
-        kept, value = {}, {}
-        exprs = self.hoisted([self.plant_expr(block[k]) for k in names])
+        exprs = self.hoisted([self.plant_expr(block[k], rename) for k in names])
         for name, expr in zip(names, exprs, strict=True):
             if expr.is_Atom:  # a number or one constant: used as it is
                 value[name] = expr
             else:
                 kept[name] = expr
                 value[name] = _sym(name)
-        Mx = [[value[f"M{min(i, j)}{max(i, j)}"] for j in range(n)] for i in range(n)]
-        solve = SOLVERS[solver](Mx, prefix="_s")
-        self.f = solve.solve([-value[f"H{i}"] for i in range(n)], "f")
-        self.b = solve.solve([value[f"EV{i}"] for i in range(n)], "b")
+        Mx = [[value[f"M{tag}{min(i, j)}{max(i, j)}"] for j in range(n)] for i in range(n)]
+        solve = SOLVERS[solver](Mx, prefix=f"_s{tag}")
+        minus_h = [-value[f"H{tag}{i}"] for i in range(n)]
+        return solve, minus_h, [value[f"EV{tag}{i}"] for i in range(n)]
+
+    def _values(self, solver):
+        """M, h, e, the solves (the law's model, then the true plant's when they differ)."""
+        n = self.n
+        self.upper = [(i, j) for i in range(n) for j in range(i, n)]
+        kept = {}
+        solve, mh, e = self._block("", self.model_rename, solver, kept)
+        self.f, self.b = solve.solve(mh, "f"), solve.solve(e, "b")
         self.y = None
         if self.law.weights is not None:
             self.y = solve.solve(self.hoisted([sp.sympify(w) for w in self.law.weights]), "y")
         self.value_pairs = program_pairs(straight_line(kept, prefix="_v")) + list(solve.lines)
-        self.upper = upper
+        self.ft, self.bt = self.f, self.b
+        if self.mismatch:  # a program of its own: the model's stays the matched kernel's
+            kept = {}
+            true, mh, e = self._block("T", self.rename, solver, kept)
+            self.ft, self.bt = true.solve(mh, "ft"), true.solve(e, "bt")
+            self.value_pairs += program_pairs(straight_line(kept, prefix="_vT")) + true.lines
 
     def _law_inputs(self):
         """What the law's symbols stand for in the kernel."""
@@ -187,12 +214,18 @@ class _PairKernel:
         if self.controller.control_state is None:
             values.append((self.U, self.law_expr(law.u)))
         for i in range(n):
-            am = _sym(f"AM{i}")
-            values += [
-                (am, self.f[i] + self.b[i] * self.U),
-                (self.AT[i], am + self.D[i]),
-                (self.AS[i], am + self.MEAS * self.D[i]),
-            ]
+            am = _sym(f"AM{i}")  # the model's acceleration
+            values.append((am, self.f[i] + self.b[i] * self.U))
+            if self.mismatch:  # seen: exactly the true one, or the model's
+                # In the matched kernel's order, so equal parameters give equal bits.
+                at = _sym(f"ATM{i}")
+                values += [
+                    (at, self.ft[i] + self.bt[i] * self.U),
+                    (self.AT[i], at + self.D[i]),
+                    (self.AS[i], self.MEAS * self.AT[i] + self.MODEL * am),
+                ]
+            else:
+                values += [(self.AT[i], am + self.D[i]), (self.AS[i], am + self.MEAS * self.D[i])]
         loops = [LaneLoop(values)]
         if self.y is not None:
             loops.append(self._projections())
@@ -294,12 +327,12 @@ class _PairKernel:
         output = self._output_loop() if self.controller.control_state is None else None
         every = loops + ([output] if output is not None else [])
         used = set().union(*(loop.reads for loop in every))
-        params = set(self.params.values())
+        params = set(self.params.values()) | set(self.nominal.values())
         consts = sorted(self.hoisted.scenario, key=lambda s: int(s.name[1:]))
         consts += sorted(used & params, key=by_name)  # parameters the hoisting left bare
         lane_raw = sorted(used & self.lane_symbols, key=by_name)
         lane_list = sorted(self.hoisted.element, key=lambda s: int(s.name[1:])) + lane_raw
-        scalars = set(consts) | {sig.t, self.MEAS} | set(self.D)
+        scalars = set(consts) | {sig.t, self.MEAS, self.MODEL} | set(self.D)
         X = self.X
         where = {X[j]: f"w[zs + {j * L} + p]" for j in range(2 * n)}
         where |= {s: f"w[zs + {(2 * n + k) * L} + p]" for k, s in enumerate(self.states)}
@@ -333,15 +366,18 @@ class _PairKernel:
             states=tuple(self.controller.states),
             signals=tuple(self.law.signals),
             has_udot=self.law.udot is not None,
+            mismatch=self.mismatch,
         )
         out = [text]
         p_unpack = [f"{self.params[p]} = k[{p.name!r}]" for p in self.model.params]
+        if self.mismatch:
+            p_unpack += [f"{self.nominal[p]} = kn[{p.name!r}]" for p in self.model.params]
         out += _numpy_function(
             "scenario_constants",
-            "k",
+            "k, kn",
             p_unpack,
             {s.name: self.hoisted.scenario.get(s, s) for s in consts},
-            "Per-scenario constants (N_CONST entries) from resolved plant parameters k.",
+            "Per-scenario constants (N_CONST entries) from resolved true and nominal parameters.",
         )
         unpack = [f"{s} = g[{v!r}]" for v, s in sig.gains.items()]
         unpack += [f"{s} = ini[{v!r}]" for v, s in sig.init.items()] + p_unpack
@@ -351,10 +387,10 @@ class _PairKernel:
         lane_exprs |= {s.name: s for s in lane_raw}
         out += _numpy_function(
             "lane_constants",
-            "g, ini, k",
+            "g, ini, k, kn",
             unpack,
             lane_exprs,
-            "Per-element lane rows (LANE_ROWS) from gains g, the law's t = 0 constants ini, k.",
+            "Per-element lane rows (LANE_ROWS) from gains g, the law's t = 0 constants ini, k, kn.",
         )
 
         za, zs, ka, rok = layout[0:4]
@@ -366,6 +402,7 @@ class _PairKernel:
             f"{sig.t} = t",
         ]
         body = [*head, *[f"d{i} = d[{i}]" for i in range(n)], "MEAS = 1.0 if measured else 0.0"]
+        body.append("MODEL = 1.0 - MEAS")
         body += self._trig_lines() + body_lines
         out += [
             '@njit(error_model="numpy")',

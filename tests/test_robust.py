@@ -1,0 +1,153 @@
+"""Robust aggregation over scenarios and the zero-dynamics check over the true plants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, stabilising_asmc
+from smctune import objectives as obj
+from smctune.config import load
+from smctune.controllers import make_controller
+from smctune.errors import UserError
+from smctune.evaluation import make_setup
+from smctune.plants import PLANTS
+from smctune.plants.linear import linearise
+from smctune.scenarios.draw import perturb_params
+from test_compiled import gains_for
+
+QUICK = ROOT / "configs" / "quick.toml"
+
+
+@pytest.mark.parametrize(
+    ("level", "expected"),
+    [(0.0, 2.5), (0.5, 3.5), (0.75, 4.0), (0.6, (4 + 0.6 * 3) / 1.6), (0.95, 4.0)],
+)
+def test_cvar_by_hand(level, expected):
+    """Four equally likely scenarios: the worst (1 - level) of them, the last one in part."""
+    values = np.array([[3.0, 1.0, 4.0, 2.0]])
+    assert obj.cvar(values, level)[0] == pytest.approx(expected, rel=1e-15)
+
+
+def test_cvar_lies_between_the_mean_and_the_worst_case_and_grows_with_its_level(rng):
+    values = rng.lognormal(size=(200, 7))
+    levels = np.linspace(0, 0.99, 12)
+    each = np.array([obj.cvar(values, a) for a in levels])
+    assert np.allclose(each[0], values.mean(axis=1))
+    assert (each <= values.max(axis=1) * (1 + 1e-15)).all()
+    assert (np.diff(each, axis=0) >= -1e-12).all()
+    one = values[:, :1]
+    assert np.array_equal(obj.cvar(one, 0.9), one[:, 0])  # a single scenario is itself
+
+
+def test_objectives_and_constrained_metrics_follow_their_own_aggregate():
+    P, S = 3, 5
+    rng = np.random.default_rng(0)
+    names = obj.metric_names(("theta", "z"))
+    metrics = {name: rng.uniform(size=(P, S)) for name in names}
+    status = np.zeros((P, S), dtype=np.int8)
+    out = obj.aggregate(metrics, status, np.full((P, S), np.nan), ("itae_theta",), "cvar",
+                        "mean", objective_level=0.6)  # fmt: skip
+    np.testing.assert_array_equal(out["itae_theta"], obj.cvar(metrics["itae_theta"], 0.6))
+    for name in obj.CONSTRAINED:
+        np.testing.assert_array_equal(out[name], metrics[name].mean(axis=1))
+    np.testing.assert_array_equal(out["itae_z"], metrics["itae_z"].max(axis=1))
+    np.testing.assert_array_equal(out["tv_u"], metrics["tv_u"].max(axis=1))
+
+
+def test_cvar_in_the_config():
+    cfg = load(QUICK, ["objectives.aggregate=cvar", "objectives.cvar_level=0.75"])
+    setup = make_setup(cfg)
+    assert (setup.objective_aggregate, setup.objective_level) == ("cvar", 0.75)
+    # A level matters only to a cvar aggregate, so it leaves other runs' identity alone.
+    base = load(QUICK).digest()
+    assert load(QUICK, ["constraints.cvar_level=0.5"]).digest() == base
+    assert load(QUICK, ["constraints.aggregate=cvar"]).digest() != base
+    with pytest.raises(
+        UserError, match=r"quick.toml: objectives.cvar_level: Input should be less than 1"
+    ):
+        load(QUICK, ["objectives.cvar_level=1.0"])
+
+
+def test_lqr_closed_loop_on_a_true_plant_uses_the_nominal_gain():
+    plant = PLANTS["dipc"]()
+    lqr = make_controller("lqr")
+    gains = np.array([[1.0, 0.1, 10.0, 0.1, 100.0, 1.0, 0.01]])
+    nominal = linearise(plant)
+    true_params = perturb_params(plant.params, {"m1": 0.3, "l2": 0.3}, np.random.default_rng(1))
+    true = linearise(plant, params=true_params)
+    K = np.array(list(lqr.derive(gains, *nominal).values()))[:, 0]
+    expected = np.linalg.eigvals(true[0] - np.outer(true[1], K)).real.max()
+    assert lqr.true_zero_dynamics(nominal, true, gains)[0] == pytest.approx(expected, rel=1e-12)
+    assert lqr.true_zero_dynamics(nominal, nominal, gains) == lqr.zero_dynamics(*nominal, gains)
+    assert abs(expected - lqr.zero_dynamics(*true, gains)[0]) > 1e-6  # not re-designed on it
+
+
+def test_zero_dynamics_are_the_worst_over_the_scenarios_true_plants():
+    cfg = load(QUICK, ["scenario.count=4", "scenario.perturbation.m1=0.3",
+                       "scenario.perturbation.l2=0.3"])  # fmt: skip
+    setup = make_setup(cfg)
+    assert setup.scenarios.mismatch and len(setup.true_linearisations) == 4
+    gains = np.vstack([stabilising_asmc(setup.plant), stabilising_asmc(setup.plant, k=2.0)])
+    worst = setup.zero_dynamics(gains)
+    each = [setup.controller.zero_dynamics(A, b, gains) for A, b in setup.true_linearisations]
+    np.testing.assert_array_equal(worst, np.max(each, axis=0))
+    nominal = setup.controller.zero_dynamics(*setup.linearisation, gains)
+    assert (np.abs(worst - nominal) > 1e-6).all()  # the true plants' sliding dynamics differ
+    assert make_setup(load(QUICK)).true_linearisations == ()  # no perturbation: the nominal only
+
+
+# -- uncertain initial conditions --------------------------------------------------------
+def _drawn(plant, count, half_widths, seed=4):
+    from conftest import scenarios_for
+
+    return scenarios_for(plant, "smooth", plant.x0, t_final=0.5, count=count, seed=seed,
+                         initial_half_widths=half_widths)  # fmt: skip
+
+
+def test_initial_states_are_common_random_numbers():
+    """Scenario j's x0 depends on neither the scenario count nor the subset it is run in."""
+    from smctune.execution.chunks import scenario_subset
+
+    plant = PLANTS["dipc"]()
+    h = np.array([0.1, 0.2, 0.05, 0.0, 0.3, 0.0])
+    three, five = _drawn(plant, 3, h), _drawn(plant, 5, h)
+    np.testing.assert_array_equal(five.initial[:3], three.initial)
+    np.testing.assert_array_equal(scenario_subset(five, slice(2, 4)).initial, five.initial[2:4])
+    x0 = np.asarray(plant.x0, float)
+    assert (np.abs(five.initial - x0) <= h).all()
+    assert (five.initial[:, h == 0] == x0[h == 0]).all()
+    assert len({tuple(r) for r in five.initial}) == 5
+    assert not np.array_equal(_drawn(plant, 3, h, seed=5).initial, three.initial)
+    assert _drawn(plant, 2, None).initial is None  # by default every scenario starts at x0
+
+
+@pytest.mark.parametrize("engine", ["reference", "compiled"])
+def test_each_scenario_starts_from_its_own_state(engine):
+    """Scenario j of a drawn set gives what a run started at its x0 gives, bit for bit."""
+    import dataclasses
+
+    from conftest import assert_identical
+    from smctune.simulate import get_engine
+
+    plant = PLANTS["cartpole"]()
+    controller = make_controller("smc")
+    run = get_engine(engine)
+    gains = gains_for(plant, controller, count=4)
+    sc = _drawn(plant, 3, [0.2, 0.5, 0.05, 0.1])
+    both = run(plant, controller, gains, sc)
+    for j in range(3):
+        alone = dataclasses.replace(sc, x0=sc.initial[j], initial=None)
+        assert_identical(both, run(plant, controller, gains, alone), (slice(None), j),
+                         (slice(None), j))  # fmt: skip
+
+
+def test_initial_half_widths_in_the_config():
+    cfg = load(QUICK, ["scenario.count=3", "scenario.initial.half_widths=[0.1,0,0.1,0,0,0]"])
+    sc = make_setup(cfg).scenarios
+    assert sc.initial.shape == (3, 6)
+    assert load(QUICK).digest() != cfg.digest()
+    with pytest.raises(UserError, match=r"scenario.initial.half_widths: needs 6 entries"):
+        load(QUICK, ["scenario.initial.half_widths=[0.1,0.1]"])
+    with pytest.raises(UserError, match=r"scenario.initial.half_widths.1"):
+        load(QUICK, ["scenario.initial.half_widths=[0.1,-1,0,0,0,0]"])
