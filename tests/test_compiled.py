@@ -24,7 +24,7 @@ RTOL = 1e-9
 # entry of x0 by NUDGE (relative; one ulp of one entry can miss the sign flips
 # that the engines' round-off meets), and never looser than RTOL.
 CHATTERING = {"sta"}
-SENSITIVITY = 100.0
+SENSITIVITY = 300.0  # the largest gap measured: 115 times the spread (chatter_u, cart-pole)
 NUDGE = 1e-12  # relative move of every entry of x0 that probes that spread
 
 

@@ -6,6 +6,7 @@ aggregate over scenarios (:func:`smctune.objectives.aggregate`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -35,8 +36,13 @@ class Setup:
     constraint_level: float
     linearisation: tuple[np.ndarray, np.ndarray]  # A (2n, 2n), b (2n,) at the equilibrium
     space: DecisionSpace  # the controller's variables as searched
-    # The distinct true plants' linearisations when the scenarios perturb the plant, else ().
-    true_linearisations: tuple = ()
+    # The distinct true plants (their Params) when the scenarios perturb the plant, else ().
+    true_plants: tuple = ()
+
+    @cached_property
+    def true_linearisations(self) -> tuple:
+        """(A, b) of each of :attr:`true_plants` (computed on first use: 4.5 ms each)."""
+        return tuple(linearise(self.plant, params=p) for p in self.true_plants)
 
     @property
     def gain_names(self) -> list[str]:
@@ -59,7 +65,7 @@ class Setup:
         Under model mismatch, the worst over the scenarios' true plants, with
         the law designed on the nominal one.
         """
-        if not self.true_linearisations:
+        if not self.true_plants:
             return self.controller.zero_dynamics(*self.linearisation, gains)
         each = [
             self.controller.true_zero_dynamics(self.linearisation, true, gains)
@@ -115,19 +121,15 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         constraint_level=cfg.constraints.cvar_level,
         linearisation=linearise(plant),
         space=cfg.space(),
-        true_linearisations=true_linearisations(plant, scenarios),
+        true_plants=true_plants(scenarios),
     )
 
 
-def true_linearisations(plant: Plant, scenarios: Scenarios) -> tuple:
-    """(A, b) of each distinct true plant of the scenarios, when they perturb it; else ()."""
+def true_plants(scenarios: Scenarios) -> tuple:
+    """The distinct true plants (Params) of the scenarios, when they perturb the plant; else ()."""
     if not scenarios.mismatch:
         return ()
-    distinct = []
-    for p in scenarios.params:
-        if p not in distinct:
-            distinct.append(p)
-    return tuple(linearise(plant, params=p) for p in distinct)
+    return tuple(dict.fromkeys(scenarios.params))
 
 
 def simulate(setup: Setup, gains: np.ndarray, record: bool = False, **engine_options) -> SimResult:

@@ -8,8 +8,8 @@ success rate (status ``ok`` and settled: no coordinate outside
 ``settle_band`` after the settling deadline, the constraint the search
 imposed) with a 95 % Wilson interval, quantiles of the objectives and of the
 claim metrics, and the worst scenario.  :func:`write_validation` writes
-``validation.parquet`` (one row per member and scenario), ``validation.md``
-and figures.
+``validation.parquet`` (one row per member and scenario), ``validation.md``,
+box plots and one figure per member of its worst scenario.
 """
 
 from __future__ import annotations
@@ -108,13 +108,17 @@ def validate(
     X = table[setup.gain_names].to_numpy(dtype=float)
     res = evaluation.simulate(setup, X)
     band = cfg.scenario.settle_band
+    c = cfg.constraints
     frames = []
     for p, label in enumerate(table.index):
         frame = pd.DataFrame({name: res.metrics[name][p] for name in setup.metric_names})
         ok = res.status[p] == st.OK
+        success = ok & (res.metrics["late_peak"][p] <= band)
+        bounded = (res.metrics["itau"][p] <= c.itau_max) & (res.metrics["umax"][p] <= c.umax_max)
         frame.insert(0, "t_fail", res.t_fail[p])
-        frame.insert(0, "status", [st.NAMES[int(c)] for c in res.status[p]])
-        frame.insert(0, "success", ok & (res.metrics["late_peak"][p] <= band))
+        frame.insert(0, "status", [st.NAMES[int(code)] for code in res.status[p]])
+        frame.insert(0, "within_bounds", success & bounded)
+        frame.insert(0, "success", success)
         frame.insert(0, "scenario", np.arange(scenarios))
         frame.insert(0, "member", str(label))
         frames.append(frame)
@@ -141,7 +145,8 @@ def summarise(per_scenario: pd.DataFrame, objectives: Sequence[str]) -> pd.DataF
         n, k = len(f), int(f["success"].sum())
         lo, hi = wilson(k, n)
         row = {"scenarios": n, "success": k / n, "success_lo": lo, "success_hi": hi,
-               "survived": float((f["status"] == "ok").mean())}  # fmt: skip
+               "survived": float((f["status"] == "ok").mean()),
+               "within_bounds": float(f["within_bounds"].mean())}  # fmt: skip
         ok = f[f["status"] == "ok"]
         for metric in (*objectives, *CLAIM_METRICS):
             values = ok[metric].to_numpy(float)
@@ -165,13 +170,15 @@ def write_validation(run: Run, validation: Validation, out: Path | None = None) 
     io.write_parquet(validation.per_scenario, out / "validation.parquet")
     files = [out / "validation.parquet"]
     files.append(figures.save(box_figure(run, validation), out / "validation_boxes.png"))
-    responses = []
-    for label, j in validation.worst.items():
+    for k, (label, j) in enumerate(validation.worst.items()):
         table = validation.members.loc[[label]]
         table.index = [f"{label}, scenario {j}"]
-        responses += simulate_members(run, table, validation.overrides, scenario=j)
-    worst_fig = figures.overview(responses, title="Each member's worst held-out scenario")
-    files.append(figures.save(worst_fig, out / "validation_worst.png"))
+        response = simulate_members(run, table, validation.overrides, scenario=j)[0]
+        fig = figures.overview([response], title=f"{label}: its worst held-out scenario")
+        if response.failed:  # an early failure is unreadable on the whole horizon
+            for ax in fig.axes:
+                ax.set_xlim(0.0, min(response.t[-1], max(0.5, 3.0 * response.t_fail)))
+        files.append(figures.save(fig, out / f"validation_worst_{k}.png"))
     io.write_text(out / "validation.md", markdown(run, validation))
     files.append(out / "validation.md")
     return files
@@ -222,15 +229,17 @@ def markdown(run: Run, validation: Validation) -> str:
         + ".",
         "",
         f"Success: status `ok` and inside ±{cfg.scenario.settle_band:g} after the settling "
-        "deadline. The interval is Wilson's, 95 %.",
+        "deadline. The interval is Wilson's, 95 %. *Within bounds*: a success that also keeps "
+        f"the effort bounds (∫t|u|dt ≤ {cfg.constraints.itau_max:g}, "
+        f"max|u| ≤ {cfg.constraints.umax_max:g}).",
         "",
-        "| member | success | 95 % interval | survived |",
-        "|---|---|---|---|",
+        "| member | success | 95 % interval | survived | within bounds |",
+        "|---|---|---|---|---|",
     ]
     for label, r in s.iterrows():
         lines.append(
             f"| {label} | {r['success']:.1%} | [{r['success_lo']:.1%}, {r['success_hi']:.1%}] "
-            f"| {r['survived']:.1%} |"
+            f"| {r['survived']:.1%} | {r['within_bounds']:.1%} |"
         )
     lines += ["", "Quantiles over the surviving scenarios (5 %, median, 95 %, max):", ""]
     metrics = [*run.objectives, *CLAIM_METRICS]
@@ -248,9 +257,13 @@ def markdown(run: Run, validation: Validation) -> str:
     ]
     for label, j in validation.worst.items():
         row = validation.per_scenario.query("member == @label and scenario == @j").iloc[0]
-        lines.append(
-            f"- {label}: scenario {j}, status `{row['status']}`, late excursion "
-            f"{row['late_peak']:.3g}"
+        how = (
+            f"late excursion {row['late_peak']:.3g}"
+            if row["status"] == "ok"
+            else f"failed at t = {row['t_fail']:.3g} s"
         )
-    lines += ["", "![boxes](validation_boxes.png)", "", "![worst](validation_worst.png)", ""]
+        lines.append(f"- {label}: scenario {j}, status `{row['status']}`, {how}")
+    lines += ["", "![boxes](validation_boxes.png)", ""]
+    lines += [f"![worst of {label}](validation_worst_{k}.png)\n" for k, label in
+              enumerate(validation.worst)]  # fmt: skip
     return "\n".join(lines)

@@ -35,6 +35,7 @@ def main(argv: list[str]) -> int:
           f"simulated in {t_sim:.1f} s")  # fmt: skip
     for label, r in s.iterrows():
         print(f"  {label}: success {r['success']:.1%} [{r['success_lo']:.1%}, "
-              f"{r['success_hi']:.1%}], survived {r['survived']:.1%}")  # fmt: skip
+              f"{r['success_hi']:.1%}], survived {r['survived']:.1%}, "
+              f"within the effort bounds too {r['within_bounds']:.1%}")  # fmt: skip
     print(f"wrote {len(files)} files to {files[0].parent}")
     return 0
