@@ -171,3 +171,11 @@ def test_every_shipped_config_runs_a_tiny_search(path, tmp_path):
     for name, lo, hi in zip(family.variables(cfg.n), lower, upper, strict=True):
         assert (lo, hi) == tuple(map(float, raw.get(name, defaults[name]))), name
         assert lo < hi, name
+
+
+def test_a_misspelt_required_key_is_named_as_unknown(tmp_path):
+    """The typo is what the user must fix, not the key it hides."""
+    bad = tmp_path / "typo.toml"
+    bad.write_text('[plant]\nname = "dipc"\n\n[scenario.initial]\nhalf_width = [0.1, 0, 0]\n')
+    with pytest.raises(UserError, match=r"typo.toml: scenario.initial.half_width: unknown key"):
+        config.load(bad)

@@ -389,7 +389,9 @@ def _at(path: str, message: str) -> ValueError:
 
 
 def _format_validation(err: ValidationError, source: str) -> str:
-    first = err.errors()[0]
+    errors = err.errors()
+    # A misspelt key shows as an unknown key and a missing one: name the typo first.
+    first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     path = ".".join(str(p) for p in first["loc"])
     msg = first["msg"].removeprefix("Value error, ")
     if msg.startswith("@"):  # raised by a validator about a key below its model
