@@ -32,7 +32,14 @@ def test_bench_quick_writes_every_measurement(tmp_path, capsys):
         assert key in result
     assert result["converged_kernel_1_thread"]["status_counts"] == {"ok": 300}
     assert result["projection"]["wall_s_converged"] > 0
-    assert "projected paper run" in capsys.readouterr().out
+    robust = result["robust"]
+    assert [r["S"] for r in robust["rows"]] == [1, 2]
+    for row in robust["rows"]:  # every element counted once, whatever its fate
+        assert sum(row["statuses"].values()) == robust["P"] * row["S"]
+        assert row["candidate_steps_per_s"] > 0
+    assert robust["rows"][0]["step_cost_ratio"] == 1.0 and robust["mismatch_overhead"] > 0
+    text = capsys.readouterr().out
+    assert "projected paper run" in text and "against the scenario count S" in text
 
 
 @pytest.mark.parametrize("args", [["--generations", "0"], ["--t-final", "-1"]])

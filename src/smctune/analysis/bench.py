@@ -271,12 +271,67 @@ def generation_breakdown(cfg, generations: int) -> dict:
     return out
 
 
+ROBUST_PERTURBATION = {"m1": 0.2, "m2": 0.2, "m3": 0.2, "l2": 0.2, "l3": 0.2}  # robust.toml's
+ROBUST_X0_WIDTHS = (0.05, 0.0, 0.05, 0.0, 0.0, 0.0)
+
+
+def robust_scaling(counts=(1, 8, 32), P: int = 300, t_final: float = 2.0, repeats: int = 1):
+    """Time of one generation's simulation against the scenario count S (robust runs).
+
+    The converged DIPC population (P of its rows) on S scenarios of
+    configs/robust.toml's kind (±20 % mismatch, uncertain x0), compiled
+    engine, all cores.  Scenarios differ in how many candidates fail early, so
+    the cost is compared per step actually integrated: ``step_cost_ratio`` is
+    the wall time per candidate-step at S over that at the first S, <= 1 when
+    the cost grows no worse than linearly in the work.  ``mismatch_overhead``
+    is the same ratio of the two-model kernel (S = 1) over the one-model kernel
+    on the same scenario with the nominal plant.
+    """
+    from smctune.controllers import make_controller
+    from smctune.plants import make_plant
+    from smctune.scenarios import DisturbanceSpec, build_scenarios
+    from smctune.simulate.compiled import simulate as compiled_simulate
+
+    plant, controller = make_plant("dipc"), make_controller("asmc")
+    gains = converged_population()[:P]
+    spec = DisturbanceSpec("smooth", plant.disturbance_offset, plant.disturbance_amplitude)
+
+    def scenarios(S, robust=True):
+        extra = dict(perturbation=ROBUST_PERTURBATION, initial_half_widths=ROBUST_X0_WIDTHS)
+        return build_scenarios(
+            plant, PAPER_X0, t_final, 1e-3, spec, S, 1, **(extra if robust else {})
+        )
+
+    def timed(sc):
+        compiled_simulate(plant, controller, gains[:2], sc)  # compile or load first
+        wall, res = _best_time(lambda: compiled_simulate(plant, controller, gains, sc), repeats)
+        steps = float(np.where(np.isnan(res.t_fail), t_final, res.t_fail).sum() / 1e-3)
+        return {"wall_s": wall, "candidate_steps_per_s": steps / wall,
+                "statuses": _status_counts(res.status)}  # fmt: skip
+
+    rows = [{"S": S, **timed(scenarios(S))} for S in counts]
+    for row in rows:
+        row["step_cost_ratio"] = rows[0]["candidate_steps_per_s"] / row["candidate_steps_per_s"]
+    nominal = timed(scenarios(1, robust=False))
+    first = rows[0] if rows[0]["S"] == 1 else None
+    return {
+        "P": P,
+        "t_final": t_final,
+        "rows": rows,
+        "nominal_S1": nominal,
+        "mismatch_overhead": (
+            nominal["candidate_steps_per_s"] / first["candidate_steps_per_s"] if first else None
+        ),
+    }
+
+
 QUICK = {  # a smoke run: every code path, tiny workloads, meaningless numbers
     "throughput": dict(
         P=32, t_final=0.05, reference_P=4, reference_t_final=0.01, ivp_candidates=1,
         ivp_t_final=0.01, repeats=1,
     ),
     "search": {"algorithm": {"population": 8}, "scenario": {"t_final": 0.05}},
+    "robust": dict(counts=(1, 2), P=16, t_final=0.05),
 }  # fmt: skip
 
 
@@ -317,6 +372,7 @@ def run_bench(
         "basis": "from_sample: the sample's wall time per generation; converged: the converged "
         "population's kernel time for P x N steps plus the sample's time outside the kernel",
     }
+    result["robust"] = robust_scaling(**(QUICK["robust"] if quick else {"t_final": t_final}))
     result["machine"] = {"cpus": os.cpu_count(), "loadavg": os.getloadavg()}
     result["versions"] = versions()
     write_text(out, json.dumps(result, indent=2, sort_keys=True) + "\n")
@@ -346,6 +402,22 @@ def table(result: dict) -> str:
     )
     for k in ("simulate", "pymoo", "archive", "checkpoint"):
         rows.append(f"    {k:<12} {gen[f'{k}_s_per_gen'] * 1e3:8.2f} ms")
+    rob = result["robust"]
+    rows.append("")
+    rows.append(
+        f"  robust generation (P = {rob['P']}, T = {rob['t_final']:g} s, mismatched plants, "
+        f"drawn x0), against the scenario count S:"
+    )
+    for r in rob["rows"]:
+        rows.append(
+            f"    S = {r['S']:<4} {r['wall_s']:8.2f} s "
+            f"  {r['candidate_steps_per_s'] / 1e6:7.2f} M/s"
+            f"   cost per step against S = {rob['rows'][0]['S']}: {r['step_cost_ratio']:.2f}"
+        )
+    if rob["mismatch_overhead"] is not None:
+        rows.append(
+            f"    the two-model kernel against the nominal one: x{rob['mismatch_overhead']:.2f}"
+        )
     proj = result["projection"]
     rows.append("")
     rows.append(
