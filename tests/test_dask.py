@@ -120,10 +120,13 @@ def test_plan_chunks_cover_the_batch_once():
 def test_evaluator_matches_evaluate_bit_for_bit(cluster, engine):
     if engine == "compiled":
         pytest.importorskip("smctune.simulate.compiled")
-    data = {
-        "scenario": {"t_final": 0.1, "dt": 0.002, "count": 3, "perturbation": {"m1": 0.2}},
+    data = {  # a robust evaluation: mismatched plants, drawn x0, CVaR over the scenarios
+        "scenario": {"t_final": 0.1, "dt": 0.002, "count": 3, "perturbation": {"m1": 0.2},
+                     "initial": {"half_widths": [0.05, 0.0, 0.05, 0.0, 0.0, 0.0]}},
+        "objectives": {"aggregate": "cvar", "cvar_level": 0.5},
+        "constraints": {"aggregate": "cvar", "cvar_level": 0.5},
         "execution": {"engine": engine, "backend": "dask", "address": cluster.address},
-    }
+    }  # fmt: skip
     cfg = config.validate(data)
     setup = make_setup(cfg)
     lo, hi = map(np.array, cfg.bounds())

@@ -55,6 +55,41 @@ def test_killed_run_resumes_bit_identical(tmp_path, sig):
     assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "whole")
 
 
+ROBUST = [  # three scenarios with their own true plants and x0, combined by CVaR
+    "scenario.count=3", "scenario.perturbation.m1=0.2", "scenario.perturbation.l2=0.2",
+    "scenario.initial.half_widths=[0.05,0,0.05,0,0,0]", "objectives.aggregate=cvar",
+    "objectives.cvar_level=0.5", "constraints.aggregate=cvar", "constraints.cvar_level=0.5",
+]  # fmt: skip
+
+
+def test_a_killed_robust_run_resumes_bit_identical(tmp_path):
+    cfg = write_tiny(tmp_path, generations=6)
+    sets = [a for s in ROBUST for a in ("--set", s)]
+    tune("--config", cfg, "--run-id", "whole", "--quiet", *sets)
+    run = tmp_path / "runs" / "cut"
+    proc = start_tune("--config", cfg, "--run-id", "cut", "--quiet", *sets)
+    wait_for_generation(run, 2, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert not (run / "pareto.parquet").exists()
+    tune("--resume", run, "--quiet")
+    whole = archive_bytes(tmp_path / "runs" / "whole")
+    assert archive_bytes(run) == whole
+    # The archive's zero dynamics are the worst over the three true plants, not the nominal's.
+    from smctune.analysis import load_run
+    from smctune.evaluation import make_setup
+
+    done = load_run(run)
+    setup = make_setup(done.config)
+    assert len(setup.true_plants) == 3
+    frame = done.generation(6)
+    gains = frame[setup.gain_names].to_numpy(float)
+    archived = frame["zero_dyn_max_re"].to_numpy()
+    np.testing.assert_allclose(archived, setup.zero_dynamics(gains), rtol=1e-12)  # LAPACK's ulp
+    nominal = setup.controller.zero_dynamics(*setup.linearisation, gains)
+    assert not np.array_equal(nominal, setup.zero_dynamics(gains), equal_nan=True)
+
+
 @pytest.mark.parametrize("variant", ["gamultiobj", "nsga2"])
 def test_resume_of_finished_run_and_extension(tmp_path, variant):
     cfg = write_tiny(tmp_path, generations=3, variant=variant)
