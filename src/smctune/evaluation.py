@@ -17,6 +17,7 @@ from smctune.plants import Plant
 from smctune.plants.linear import linearise
 from smctune.scenarios import DisturbanceSpec, Scenarios, build_scenarios
 from smctune.simulate import ControllerOptions, Limits, SimResult, get_engine
+from smctune.simulate.reference import has_mismatch
 
 
 @dataclass(frozen=True)
@@ -121,13 +122,13 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         constraint_level=cfg.constraints.cvar_level,
         linearisation=linearise(plant),
         space=cfg.space(),
-        true_plants=true_plants(scenarios),
+        true_plants=true_plants(plant, scenarios),
     )
 
 
-def true_plants(scenarios: Scenarios) -> tuple:
+def true_plants(plant: Plant, scenarios: Scenarios) -> tuple:
     """The distinct true plants (Params) of the scenarios, when they perturb the plant; else ()."""
-    if not scenarios.mismatch:
+    if not has_mismatch(plant, scenarios):  # the engines' own test
         return ()
     return tuple(dict.fromkeys(scenarios.params))
 

@@ -24,11 +24,11 @@ import pandas as pd
 
 from smctune import evaluation
 from smctune import status as st
+from smctune.analysis.compare import HOLDOUT_SEED
 from smctune.analysis.runs import Run
 from smctune.analysis.runs import simulate as simulate_members
 from smctune.errors import UserError
 
-HOLDOUT_SEED = 1000  # root seed of the held-out scenarios (a run's own is moved past it)
 CLAIM_METRICS = ("itau", "umax", "energy_u", "chatter_u", "late_peak", "settling_time")
 QUANTILES = (0.05, 0.5, 0.95)
 

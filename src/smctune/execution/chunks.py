@@ -34,14 +34,12 @@ def short_setup(setup, steps: int):
     Same types and shapes but the lengths, so the same compiled code: for a
     warm-up (compiling or loading the kernel) or a quick timing.
     """
-    sc = setup.scenarios
-    steps = min(steps, sc.n_steps)
+    first = scenario_subset(setup.scenarios, slice(0, 1))
+    steps = min(steps, first.n_steps)
     short = dataclasses.replace(
-        sc,
-        disturbance=np.ascontiguousarray(sc.disturbance[:1, : 2 * steps + 1]),
-        params=sc.params[:1],
+        first,
+        disturbance=np.ascontiguousarray(first.disturbance[:, : 2 * steps + 1]),
         n_steps=steps,
-        initial=None if sc.initial is None else sc.initial[:1],
     )
     return dataclasses.replace(setup, scenarios=short)
 

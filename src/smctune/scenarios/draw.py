@@ -101,6 +101,7 @@ def build_scenarios(
     """
     times = half_step_times(t_final, dt)
     x0 = np.asarray(x0, dtype=float)
+    h = None if initial_half_widths is None else np.asarray(initial_half_widths, dtype=float)
     dist, params, starts = [], [], []
     for j in range(count):
 
@@ -112,8 +113,7 @@ def build_scenarios(
         if perturbation:
             p = perturb_params(p, perturbation, stream(PERTURBATION_STREAM))
         params.append(p)
-        if initial_half_widths is not None:
-            h = np.asarray(initial_half_widths, dtype=float)
+        if h is not None:
             starts.append(x0 + h * stream(INITIAL_STREAM).uniform(-1.0, 1.0, x0.size))
     return Scenarios(
         x0=x0,

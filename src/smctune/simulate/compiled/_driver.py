@@ -110,8 +110,10 @@ def simulate(
         Filled with ``units`` (work units at the start) and ``compactions``.
     mismatch : bool, optional
         Use the kernel whose law evaluates the nominal model apart from the
-        true plant.  By default, when some scenario's plant differs from the
-        nominal one; forcing it on where none does gives the same results.
+        true plant.  By default as :func:`~smctune.simulate.reference.has_mismatch`
+        decides (the set was drawn with a mismatch, or some scenario's plant
+        differs from the nominal one); forced on where none differs, it agrees
+        with the one-model kernel to round-off.
 
     Returns
     -------
