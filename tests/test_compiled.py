@@ -96,7 +96,9 @@ def assert_within(name, k, r, tol, mask):
     )
 
 
-def assert_parity(plant, controller, gains, sc, options=None, limits=None, disturbed=True):
+def assert_parity(
+    plant, controller, gains, sc, options=None, limits=None, disturbed=True, sensitive=False
+):
     """The engines agree: statuses, failure times, and metrics within a tolerance.
 
     Candidates whose linearised loop is unstable are compared on their statuses
@@ -107,7 +109,12 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
     nonlinearity and amplify round-off too (6.5e-9 in itau for a DIPC
     candidate with |lambda| dt = 3.2).
     A family in ``CHATTERING`` is compared on its stable candidates only, and
-    under a disturbance within SENSITIVITY times its own round-off spread.
+    under a disturbance within SENSITIVITY times its own round-off spread
+    (computed only when the strict tolerance fails).  ``sensitive`` treats
+    any family so: an unstable loop that the saturation keeps bounded is as
+    ill-conditioned (a sampled cart-pole LQR: 6e-5 in itae between the
+    engines; a Furuta LQR candidate with |lambda| dt = 4.6 survives on one
+    engine and leaves its angle limit on the other).
 
     Returns the mask of the ``ok`` elements whose metrics were compared.
     """
@@ -123,22 +130,25 @@ def assert_parity(plant, controller, gains, sc, options=None, limits=None, distu
         stable &= np.array(fastest) * sc.dt < 2.5
     stable = np.broadcast_to(stable[:, None], ref.status.shape)
     chattering = controller.name in CHATTERING
-    compared = stable if chattering else np.ones_like(stable)
-    spread = None
-    if chattering and disturbed:
-        spread = roundoff_spread(plant, controller, gains, sc, options, limits)
+    compared = stable if chattering or sensitive else np.ones_like(stable)
     np.testing.assert_array_equal(out.status[compared], ref.status[compared])
     np.testing.assert_allclose(out.t_fail[compared], ref.t_fail[compared], rtol=0, atol=1e-12)
     ok = (ref.status == st.OK) & stable
     for name, r in ref.metrics.items():
-        k = out.metrics[name]
-        assert k.shape == r.shape
-        tol = RTOL * np.abs(r)
-        if spread is not None:
-            tol = np.fmax(tol, SENSITIVITY * spread[name])
-        assert_within(name, k, r, tol, ok)
         # Frozen (failed) elements: finite metrics, as the reference's.
+        k = out.metrics[name]
         np.testing.assert_array_equal(np.isnan(k[compared]), np.isnan(r[compared]), err_msg=name)
+    try:
+        for name, r in ref.metrics.items():
+            assert_within(name, out.metrics[name], r, RTOL * np.abs(r), ok)
+    except AssertionError:
+        if not ((chattering and disturbed) or sensitive):
+            raise
+        # Ill-conditioned elements: within SENSITIVITY times the reference's own spread.
+        spread = roundoff_spread(plant, controller, gains, sc, options, limits)
+        for name, r in ref.metrics.items():
+            tol = np.fmax(RTOL * np.abs(r), SENSITIVITY * spread[name])
+            assert_within(name, out.metrics[name], r, tol, ok)
     return ok
 
 

@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from search_helpers import (
@@ -120,9 +121,12 @@ def test_plan_chunks_cover_the_batch_once():
 def test_evaluator_matches_evaluate_bit_for_bit(cluster, engine):
     if engine == "compiled":
         pytest.importorskip("smctune.simulate.compiled")
-    data = {  # a robust evaluation: mismatched plants, drawn x0, CVaR over the scenarios
+    data = {  # a robust evaluation: mismatched plants, drawn x0 and noise, CVaR over the
+        # scenarios, a sampled-data law and a saturating actuator
         "scenario": {"t_final": 0.1, "dt": 0.002, "count": 3, "perturbation": {"m1": 0.2},
-                     "initial": {"half_widths": [0.05, 0.0, 0.05, 0.0, 0.0, 0.0]}},
+                     "initial": {"half_widths": [0.05, 0.0, 0.05, 0.0, 0.0, 0.0]},
+                     "noise": {"state_std": [1e-3] * 6, "acceleration_std": [1e-2] * 3}},
+        "controller": {"saturation": 50.0, "period": 0.004},
         "objectives": {"aggregate": "cvar", "cvar_level": 0.5},
         "constraints": {"aggregate": "cvar", "cvar_level": 0.5},
         "execution": {"engine": engine, "backend": "dask", "address": cluster.address},
@@ -249,3 +253,21 @@ def test_lost_scheduler_stops_cleanly_and_resumes_locally(tiny, tmp_path):
         "--set", "execution.backend=local",
     )  # fmt: skip
     assert archive_bytes(run) == reference
+
+
+def test_validate_on_the_cluster_matches_the_local_one(tiny, cluster):
+    """``tune validate`` on a run configured for Dask: the held-out scenarios go out in chunks,
+    and each comes back as it is simulated here."""
+    from smctune.analysis import load_run
+    from smctune.analysis.validate import validate
+
+    _, runs, _ = tiny
+    run = load_run(runs / "local")
+    local = validate(run, ["knee", "compromise"], scenarios=6)
+    remote = validate(
+        run, ["knee", "compromise"], scenarios=6,
+        overrides=["execution.backend=dask", f"execution.address={cluster.address}",
+                   "execution.chunks=4"],
+    )  # fmt: skip
+    pd.testing.assert_frame_equal(remote.per_scenario, local.per_scenario)
+    assert local.per_scenario["scenario"].nunique() == 6

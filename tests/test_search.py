@@ -55,10 +55,13 @@ def test_killed_run_resumes_bit_identical(tmp_path, sig):
     assert archive_bytes(run) == archive_bytes(tmp_path / "runs" / "whole")
 
 
-ROBUST = [  # three scenarios with their own true plants and x0, combined by CVaR
+ROBUST = [  # three scenarios with their own true plants, x0 and sensor noise, combined by
+    # CVaR, for a sampled-data law on a saturating actuator
     "scenario.count=3", "scenario.perturbation.m1=0.2", "scenario.perturbation.l2=0.2",
     "scenario.initial.half_widths=[0.05,0,0.05,0,0,0]", "objectives.aggregate=cvar",
     "objectives.cvar_level=0.5", "constraints.aggregate=cvar", "constraints.cvar_level=0.5",
+    "scenario.noise.state_std=[0.001,0.01,0.001,0.01,0.001,0.01]", "controller.saturation=150",
+    "controller.period=0.004",
 ]  # fmt: skip
 
 

@@ -23,6 +23,7 @@ from smctune.plants import PLANTS
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Fraction = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
 class Section(BaseModel):
@@ -83,7 +84,19 @@ class DisturbanceConfig(Section):
 class InitialConfig(Section):
     """``[scenario.initial]``: each scenario's x0 drawn uniformly within x0 ± half_widths."""
 
-    half_widths: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]]
+    half_widths: list[NonNegative]
+
+
+class NoiseConfig(Section):
+    """``[scenario.noise]``: Gaussian measurement noise, one sample per step, seeded per scenario.
+
+    ``state_std`` (2n, in x0's order and units) is added to the states the law
+    measures, ``acceleration_std`` (n, rad/s² or m/s²) to the accelerations it
+    measures (``controller.measurement = "measured"``); either defaults to zeros.
+    """
+
+    state_std: list[NonNegative] | None = None
+    acceleration_std: list[NonNegative] | None = None
 
 
 class ScenarioConfig(Section):
@@ -102,6 +115,7 @@ class ScenarioConfig(Section):
     disturbance: DisturbanceConfig = DisturbanceConfig()
     perturbation: dict[str, Annotated[float, Field(ge=0, lt=1)]] = {}
     initial: InitialConfig | None = None  # None: every scenario starts at x0
+    noise: NoiseConfig | None = None  # None: the law measures exactly
 
     @field_validator("limits")
     @classmethod
@@ -135,6 +149,10 @@ class ControllerConfig(Section):
     phi: PositiveFloat | None = None
     measurement: Literal["measured", "model"] = "measured"
     singular_tol: Annotated[float, Field(gt=0, lt=1)] = 1e-6
+    # Actuator and sampling (docs/model.md); None: off, the paper's setting.
+    saturation: PositiveFloat | None = None  # |u| the actuator delivers at most (N or N m)
+    rate_limit: PositiveFloat | None = None  # |u'| at most, for laws whose u is a state
+    period: PositiveFloat | None = None  # s: a sampled-data law with zero-order hold
 
     _known = field_validator("name")(lambda v: _registered(v, CONTROLLERS, "controller"))
 
@@ -144,7 +162,22 @@ class ControllerConfig(Section):
         for key in ("switch", "phi"):
             if getattr(self, key) is not None and key not in family.option_defaults:
                 raise _at(key, f"is not an option of controller {self.name!r}")
+        if self.rate_limit is not None and family().control_state is None:
+            why = f"needs a law whose u is a state integrated from u'; {self.name!r} computes u"
+            raise _at("rate_limit", why)
         return self
+
+    def simulation_options(self, dt: float):
+        """The engines' ControllerOptions, with the law's period in steps of ``dt``."""
+        from smctune.simulate.types import ControllerOptions
+
+        return ControllerOptions(
+            self.measurement,
+            self.singular_tol,
+            saturation=math.inf if self.saturation is None else self.saturation,
+            rate_limit=math.inf if self.rate_limit is None else self.rate_limit,
+            period_steps=0 if self.period is None else round(self.period / dt),
+        )
 
     def options(self) -> dict:
         """The family's options given in the config."""
@@ -290,6 +323,21 @@ class Config(Section):
         if initial is not None and len(initial.half_widths) != 2 * n:
             why = f"needs {2 * n} entries (one per state of {plant.name!r}, in x0's order)"
             raise _at("scenario.initial.half_widths", why)
+        noise = self.scenario.noise
+        for key, size in (("state_std", 2 * n), ("acceleration_std", n)):
+            v = None if noise is None else getattr(noise, key)
+            if v is not None and len(v) != size:
+                raise _at(f"scenario.noise.{key}", f"needs {size} entries for plant {plant.name!r}")
+        if noise is not None and any(noise.acceleration_std or []):
+            if self.controller.measurement == "model":
+                why = 'has no effect: controller.measurement = "model" measures no acceleration'
+                raise _at("scenario.noise.acceleration_std", why)
+        period = self.controller.period
+        if period is not None:
+            steps = period / self.scenario.dt
+            if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+                why = f"must be a whole number of steps dt = {self.scenario.dt} (got {period})"
+                raise _at("controller.period", why)
         coords = [c.name for c in plant.coordinates]
         for key in self.scenario.limits:
             if key not in coords:
@@ -369,18 +417,39 @@ class Config(Section):
 
         Left out: ``[execution]`` and ``[archive]`` (where and how it runs: any
         backend gives the same archive), ``algorithm.generations`` (a run
-        can be extended), a ``cvar_level`` that no ``cvar`` aggregate uses and
-        an absent ``[scenario.initial]``.
+        can be extended), a ``cvar_level`` that no ``cvar`` aggregate uses, and
+        options that are off (an absent ``[scenario.initial]`` or
+        ``[scenario.noise]``, no saturation, rate limit or period), as before
+        they existed.
         """
         data = self.model_dump(mode="json", exclude={"execution", "archive"})
         data["algorithm"].pop("generations")
         for section in ("objectives", "constraints"):  # a CVaR level matters only for cvar
             if data[section]["aggregate"] != "cvar":
                 data[section].pop("cvar_level")
-        if data["scenario"]["initial"] is None:  # as before the option existed
-            data["scenario"].pop("initial")
+        for section, keys in (("scenario", ("initial", "noise")),
+                              ("controller", ("saturation", "rate_limit", "period"))):  # fmt: skip
+            for key in keys:
+                if data[section][key] is None:
+                    data[section].pop(key)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+def describe_condition(cfg: Config) -> str:
+    """The disturbance of a config, and any actuator, sensor or sampling option, in a few words."""
+    d = cfg.scenario.disturbance
+    words = ["no disturbance" if d.kind == "none" else f"{d.kind} disturbance, seed {d.seed}"]
+    c, unit = cfg.controller, cfg.plant.build().input.unit
+    if c.saturation is not None:
+        words.append(f"|u| ≤ {c.saturation:g} {unit}")
+    if c.rate_limit is not None:
+        words.append(f"|u'| ≤ {c.rate_limit:g} {unit}/s")
+    if c.period is not None:
+        words.append(f"law sampled every {c.period * 1e3:g} ms")
+    if cfg.scenario.noise is not None:
+        words.append("measurement noise")
+    return ", ".join(words)
 
 
 def _at(path: str, message: str) -> ValueError:

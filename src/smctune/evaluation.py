@@ -87,6 +87,17 @@ def disturbance_spec(cfg: Config, plant: Plant) -> DisturbanceSpec:
     )
 
 
+def noise_std(cfg: Config, plant: Plant):
+    """The measurement noise's standard deviations (3n,): states, then accelerations; or None."""
+    noise = cfg.scenario.noise
+    if noise is None:
+        return None
+    n = plant.n
+    states = noise.state_std if noise.state_std is not None else [0.0] * (2 * n)
+    accelerations = noise.acceleration_std if noise.acceleration_std is not None else [0.0] * n
+    return [*states, *accelerations]
+
+
 def make_setup(cfg: Config, engine: str | None = None) -> Setup:
     """Build the plant and controller and draw the scenarios of ``cfg``."""
     plant = cfg.plant.build()
@@ -101,6 +112,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         seed=sc.disturbance.seed,
         perturbation=dict(sc.perturbation),
         initial_half_widths=None if sc.initial is None else sc.initial.half_widths,
+        noise_std=noise_std(cfg, plant),
     )
     limits = Limits(
         coordinate=tuple(float(sc.limits[c]) for c in plant.coordinate_names),
@@ -112,7 +124,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         plant=plant,
         controller=cfg.controller.build(),
         scenarios=scenarios,
-        options=ControllerOptions(cfg.controller.measurement, cfg.controller.singular_tol),
+        options=cfg.controller.simulation_options(sc.dt),
         limits=limits,
         engine=engine or cfg.execution.engine,
         objectives=tuple(cfg.objective_names),

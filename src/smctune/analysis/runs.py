@@ -24,6 +24,7 @@ from smctune import config as config_mod
 from smctune import evaluation
 from smctune import status as st
 from smctune.archive.rundir import RunDir
+from smctune.config import describe_condition
 from smctune.errors import UserError
 from smctune.execution.chunks import scenario_subset
 from smctune.gains import from_gain_set
@@ -383,14 +384,6 @@ class Response:
     def outcome(self) -> str:
         """One phrase: ``ok`` or e.g. ``angle at 0.264 s``."""
         return "ok" if not self.failed else f"{self.status} at {self.t_fail:.3g} s"
-
-
-def describe_condition(cfg: config_mod.Config) -> str:
-    """The disturbance of a config in a few words."""
-    d = cfg.scenario.disturbance
-    if d.kind == "none":
-        return "no disturbance"
-    return f"{d.kind} disturbance, seed {d.seed}"
 
 
 def simulate(

@@ -95,7 +95,12 @@ def validate(
     seed: int | None = None,
     overrides: Sequence[str] = (),
 ) -> Validation:
-    """Simulate ``members`` of ``run`` under ``scenarios`` held-out scenarios (compiled engine)."""
+    """Simulate ``members`` of ``run`` under ``scenarios`` held-out scenarios.
+
+    On the run's engine and backend: its Dask cluster, where it has one, gets
+    the scenarios in chunks (they are drawn per scenario, so the results are
+    the same).
+    """
     if scenarios <= 0:
         raise UserError(f"--scenarios must be > 0 (got {scenarios})")
     if not run.has_front:
@@ -106,7 +111,7 @@ def validate(
     cfg = run.config_override(overrides)
     setup = evaluation.make_setup(cfg)
     X = table[setup.gain_names].to_numpy(dtype=float)
-    res = evaluation.simulate(setup, X)
+    res = _simulate(cfg, setup, X)
     band = cfg.scenario.settle_band
     c = cfg.constraints
     frames = []
@@ -126,6 +131,19 @@ def validate(
     worst = {label: worst_scenario(f) for label, f in per_scenario.groupby("member", sort=False)}
     summary = summarise(per_scenario, list(run.objectives))
     return Validation(per_scenario, summary, worst, tuple(overrides), scenarios, seed, table)
+
+
+def _simulate(cfg, setup, X):
+    """Per-scenario results (P, S) on the configured backend: here, or on the Dask cluster."""
+    if cfg.execution.backend != "dask":
+        return evaluation.simulate(setup, X)
+    from smctune.execution.dask import DaskEvaluator
+
+    evaluator = DaskEvaluator(setup, cfg.execution)
+    try:
+        return evaluator.simulate(X)
+    finally:
+        evaluator.close()
 
 
 def worst_scenario(frame: pd.DataFrame) -> int:

@@ -11,6 +11,7 @@ from smctune import evaluation, gains
 from smctune import status as st
 from smctune.archive.rundir import RunDir
 from smctune.cli import Parser
+from smctune.config import describe_condition
 from smctune.errors import UserError
 from smctune.io import write_parquet
 from smctune.tuning.front import pick_row
@@ -125,7 +126,7 @@ def run_simulate(args) -> int:
     sc = setup.scenarios
     print(
         f"{setup.plant.name}: {len(frame)} gain set(s) x {sc.count} scenario(s), "
-        f"T = {sc.t_final:g} s, dt = {sc.dt:g} s, disturbance = {cfg.scenario.disturbance.kind}, "
+        f"T = {sc.t_final:g} s, dt = {sc.dt:g} s, {describe_condition(cfg)}, "
         f"measurement = {cfg.controller.measurement}, engine = {setup.engine}"
     )
     print_table(frame, setup)

@@ -19,12 +19,16 @@ def candidate_blocks(n: int, n_chunks: int) -> list[slice]:
 
 def scenario_subset(scenarios: Scenarios, block: slice) -> Scenarios:
     """The scenarios in ``block`` (their draws are unchanged: they were made per scenario)."""
-    initial = None if scenarios.initial is None else scenarios.initial[block]
+
+    def part(a):
+        return None if a is None else a[block]
+
     return dataclasses.replace(
         scenarios,
         disturbance=scenarios.disturbance[block],
         params=scenarios.params[block],
-        initial=initial,
+        initial=part(scenarios.initial),
+        noise=part(scenarios.noise),
     )
 
 
@@ -39,6 +43,7 @@ def short_setup(setup, steps: int):
     short = dataclasses.replace(
         first,
         disturbance=np.ascontiguousarray(first.disturbance[:, : 2 * steps + 1]),
+        noise=None if first.noise is None else np.ascontiguousarray(first.noise[:, : steps + 1]),
         n_steps=steps,
     )
     return dataclasses.replace(setup, scenarios=short)

@@ -276,6 +276,13 @@ class DaskEvaluator:
 
     def __call__(self, X: np.ndarray) -> dict:
         """Per-candidate results for gains X (P, n_var), as :func:`smctune.evaluation.evaluate`."""
+        return aggregate(self.setup, self.simulate(X))
+
+    def simulate(self, X: np.ndarray):
+        """Per-scenario results (P, S) for gains X (P, n_var).
+
+        As :func:`smctune.evaluation.simulate` gives them, without trajectories.
+        """
         X = np.asarray(X, dtype=float)
         P, S = len(X), self.setup.scenarios.count
         for _attempt in range(3):
@@ -298,7 +305,7 @@ class DaskEvaluator:
             except OSError as err:  # TimeoutError and CommClosedError among them
                 self._lost = True
                 raise BackendLost(self._lost_message(err)) from None
-            return aggregate(self.setup, merge(pieces, P, S))
+            return merge(pieces, P, S)
         self._lost = True
         raise BackendLost(f"{self.where} kept cancelling the generation's chunks")
 

@@ -1,9 +1,9 @@
 """Seeded evaluation scenarios shared by every candidate (common random numbers).
 
-Scenario j draws its disturbance from ``SeedSequence(seed, spawn_key=(j, 0))``
-and its plant perturbation from ``SeedSequence(seed, spawn_key=(j, 1))``, so a
-scenario never depends on how many others there are, on batch size, or on
-which worker evaluates it.
+Scenario j draws its disturbance from ``SeedSequence(seed, spawn_key=(j, 0))``,
+its plant perturbation from ``(j, 1)``, its initial state from ``(j, 2)`` and
+its measurement noise from ``(j, 3)``, so a scenario never depends on how many
+others there are, on batch size, or on which worker evaluates it.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from smctune.scenarios.disturbance import DisturbanceSpec, half_step_times, samp
 DISTURBANCE_STREAM = 0
 PERTURBATION_STREAM = 1
 INITIAL_STREAM = 2
+NOISE_STREAM = 3
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,9 @@ class Scenarios:
     params: list
     mismatch: bool = False
     initial: np.ndarray | None = None  # (S, 2n) each scenario's own x0, when drawn
+    # (S, N + 1, 3n) when drawn: at step k, what the law's sensors add to the 2n
+    # states and the n accelerations they measure (held over the step).
+    noise: np.ndarray | None = None
 
     @property
     def initial_states(self) -> np.ndarray:
@@ -91,18 +95,23 @@ def build_scenarios(
     seed: int = 0,
     perturbation: dict[str, float] | None = None,
     initial_half_widths=None,
+    noise_std=None,
 ) -> Scenarios:
     """Draw ``count`` scenarios for ``plant`` from one root ``seed``.
 
     Scenario j draws from its own streams (its disturbance, its plant
     perturbation, its initial state), so it does not depend on ``count``.
     ``initial_half_widths`` (2n,): x0 of scenario j is x0 + h U(-1, 1) per
-    entry; None starts every scenario at x0.
+    entry; None starts every scenario at x0.  ``noise_std`` (3n,): the standard
+    deviations of Gaussian measurement noise on the 2n states and the n
+    accelerations, one sample per step; None measures exactly.
     """
     times = half_step_times(t_final, dt)
     x0 = np.asarray(x0, dtype=float)
     h = None if initial_half_widths is None else np.asarray(initial_half_widths, dtype=float)
-    dist, params, starts = [], [], []
+    n_steps = int(round(t_final / dt))
+    sd = None if noise_std is None else np.asarray(noise_std, dtype=float)
+    dist, params, starts, noise = [], [], [], []
     for j in range(count):
 
         def stream(kind, j=j):  # scenario j's own generator for one kind of draw
@@ -115,14 +124,17 @@ def build_scenarios(
         params.append(p)
         if h is not None:
             starts.append(x0 + h * stream(INITIAL_STREAM).uniform(-1.0, 1.0, x0.size))
+        if sd is not None:
+            noise.append(sd * stream(NOISE_STREAM).standard_normal((n_steps + 1, sd.size)))
     return Scenarios(
         x0=x0,
         dt=float(dt),
-        n_steps=int(round(t_final / dt)),
+        n_steps=n_steps,
         disturbance=np.stack(dist),
         params=params,
         mismatch=any(p != plant.params for p in params),
         initial=np.array(starts) if starts else None,
+        noise=np.stack(noise) if noise else None,
     )
 
 

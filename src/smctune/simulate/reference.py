@@ -3,13 +3,16 @@ candidates x scenarios.
 
 The closed-loop state of an element is z = [x (2n), controller states].  Per
 RK4 stage (:meth:`Loop.rhs`): the true plant's f and b (generated equations,
-Gaussian elimination) and, under model mismatch, the nominal model's; the law's
-u from the nominal model; the true accelerations; the seen x' (the true one, or
-the nominal model's without the disturbance, ``options.measurement``); the
+Gaussian elimination) and, under model mismatch or measurement noise, the
+nominal model's at the measured state; the law's u from the nominal model; the
+true accelerations under the actuator's sat(u); the seen x' (the measured one,
+or the nominal model's without the disturbance, ``options.measurement``); the
 projections of the nominal f' and b' when the law asks for them (exact, by
-forward-mode dual numbers); and the law's rates.  The law never sees the true
-plant's parameters: a scenario whose parameters are perturbed
-(``[scenario.perturbation]``) is a plant the controller does not know.
+forward-mode dual numbers); and the law's rates, u' within the rate limit.  The
+law never sees the true plant's parameters: a scenario whose parameters are
+perturbed (``[scenario.perturbation]``) is a plant the controller does not know.
+A sampled-data law (``options.period_steps``) is evaluated at its sampling
+instants only; between them the plant is integrated under the held u.
 
 Metrics are accumulated while integrating (:mod:`smctune.objectives`), so
 nothing of size N is kept unless a trajectory is asked for.  An element
@@ -41,6 +44,13 @@ def interleave(x: np.ndarray, acc) -> np.ndarray:
     return xdot
 
 
+def saturate(u, limit):
+    """U clipped to [-limit, limit]; NaN stays NaN (so a failing element still fails)."""
+    if limit == np.inf:
+        return u
+    return np.where(u > limit, limit, np.where(u < -limit, -limit, u))
+
+
 def _dot(w, v):
     """Σ_i w_i v_i, summed left to right."""
     acc = w[0] * v[0]
@@ -60,8 +70,13 @@ class Loop:
     options : ControllerOptions.
     mismatch : bool
         Whether some element's true parameters differ from the nominal
-        ``plant.params``, which are the law's model; when False the law's
-        f and b are the plant's own, computed once.
+        ``plant.params``, which are the law's model; when False (and no
+        noise) the law's f and b are the plant's own, computed once.
+
+    Attributes set by the time loop: ``nu`` (E, 3n), the measurement noise of
+    the current step (None: exact); ``hold``, between the samples of a
+    sampled-data law, the (u, u', signals, controller rates) of its last
+    sample (None: the law is evaluated).
     derived : dict of ndarray (E,), optional
         The family's derived constants per element (an LQR's K), when the
         caller computed them already; else computed here.
@@ -87,6 +102,8 @@ class Loop:
             else controller.states.index(controller.control_state)
         )
         self.init = ()
+        self.nu = None
+        self.hold = None
 
     def take(self, index) -> Loop:
         """The loop of the elements at ``index``."""
@@ -95,6 +112,11 @@ class Loop:
         other.gains = tuple(g[index] for g in self.gains)
         other.params = _take_params(self.params, index)
         other.init = tuple(v[index] for v in self.init)
+        other.nu = None if self.nu is None else self.nu[index]
+        if self.hold is not None:
+            u, udot, signals, rates = self.hold
+            signals = tuple(np.broadcast_to(v, u.shape)[index] for v in signals)
+            other.hold = (u[index], udot[index], signals, rates[index])
         return other
 
     def control(self, x, f, b, zs, t):
@@ -103,30 +125,47 @@ class Loop:
             return zs[self.u_state]
         return np.broadcast_to(self.law.control(x, f, b, zs, self.gains, self.init, t), x[0].shape)
 
-    def _models(self, x):
-        """(f, b) of the true plant and (f, b) of the law's nominal model at states x."""
+    def _measured(self, x):
+        """The states y (E, 2n) the law measures and the noise on its accelerations (or None)."""
+        if self.nu is None:
+            return x, None
+        return x + self.nu[:, : 2 * self.n], self.nu[:, 2 * self.n :]
+
+    def _models(self, x, y):
+        """(f, b) of the true plant at x and (f, b) of the law's nominal model at y."""
         true = self.plant.f_b_lists(x, self.params)
-        return true, (self.plant.f_b_lists(x) if self.mismatch else true)
+        apart = self.mismatch or self.nu is not None
+        return true, (self.plant.f_b_lists(y) if apart else true)
+
+    def _inputs(self, z, d, t):
+        """What one evaluation of the law sees, and the true accelerations.
+
+        Returns (x, y, xs, zs, f, b, u, true, seen): states, measured states and
+        their columns, controller states, the nominal f and b at y, the
+        commanded u, the true x' (under sat(u)) and the seen x'.
+        """
+        n = self.n
+        x, zs = z[:, : 2 * n], tuple(z[:, 2 * n + j] for j in range(z.shape[1] - 2 * n))
+        y, nu_a = self._measured(x)
+        xs = tuple(y[:, j] for j in range(2 * n))
+        (ft, bt), (f, b) = self._models(x, y)
+        u = self.control(xs, f, b, zs, t)
+        ua = saturate(u, self.options.saturation)
+        acc = [ft[i] + bt[i] * ua + d[..., i] for i in range(n)]
+        true = interleave(x, acc)
+        if self.options.measurement == "measured":  # the true x', through the sensors
+            seen = true if nu_a is None else interleave(y, [acc[i] + nu_a[:, i] for i in range(n)])
+        else:  # the nominal model's, without the disturbance
+            seen = interleave(y, [f[i] + b[i] * ua for i in range(n)])
+        return x, y, xs, zs, f, b, u, true, seen
 
     def start(self, z0, d0) -> None:
         """Fix the law's t = 0 constants (``init``) from the initial states z0 and d(0)."""
-        n = self.n
-        x, zs = z0[:, : 2 * n], tuple(z0[:, 2 * n + j] for j in range(z0.shape[1] - 2 * n))
-        xs = tuple(x[:, j] for j in range(2 * n))
-        (ft, bt), (f, b) = self._models(x)
         with np.errstate(all="ignore"):  # a singular law (B = 0) fails at its first step
-            u = self.control(xs, f, b, zs, 0.0)
-            true = interleave(x, [ft[i] + bt[i] * u + d0[..., i] for i in range(n)])
-            seen = self._seen(x, f, b, u, true)
-            xd = tuple(seen[:, j] for j in range(2 * n))
+            x, _, xs, zs, f, b, _, _, seen = self._inputs(z0, d0, 0.0)
+            xd = tuple(seen[:, j] for j in range(2 * self.n))
             values = self.law.initial(xs, xd, f, b, zs, self.gains, 0.0)
         self.init = tuple(np.broadcast_to(v, x.shape[:1]).astype(float) for v in values)
-
-    def _seen(self, x, f, b, u, true):
-        """The x' the law sees: the true one, measured, or the nominal model's (no d)."""
-        if self.options.measurement == "measured":
-            return true
-        return interleave(x, [f[i] + b[i] * u for i in range(self.n)])
 
     def rhs(self, z, t, d):
         """Right-hand side of the closed loop.
@@ -145,23 +184,22 @@ class Loop:
         signals : tuple of the law's signals (E,)
         udot : ndarray (E,): u' where the law defines it, else NaN
         """
+        if self.hold is not None:
+            return self._held(z, d)
         n = self.n
-        x = z[:, : 2 * n]
-        zs = tuple(z[:, 2 * n + j] for j in range(z.shape[1] - 2 * n))
-        xs = tuple(x[:, j] for j in range(2 * n))
-        (ft, bt), (f, b) = self._models(x)
-        u = self.control(xs, f, b, zs, t)
-        true = interleave(x, [ft[i] + bt[i] * u + d[:, i] for i in range(n)])
-        seen = self._seen(x, f, b, u, true)
+        x, y, xs, zs, f, b, u, true, seen = self._inputs(z, d, t)
         pf = pb = 0.0
-        if self.law.NEEDS_PROJECTIONS:  # of the nominal model, along the seen x'
+        if self.law.NEEDS_PROJECTIONS:  # of the nominal model at y, along the seen x'
             w = self.law.weights(xs, self.gains)
-            _, _, fdot, bdot = self.plant.f_b_dot(x, seen)
+            _, _, fdot, bdot = self.plant.f_b_dot(y, seen)
             pf, pb = _dot(w, fdot.T), _dot(w, bdot.T)
         xd = tuple(seen[:, j] for j in range(2 * n))
         rates, B, scale, signals, udot = self.law.rates(
             xs, xd, f, b, pf, pb, zs, self.gains, self.init, t
         )
+        if self.u_state is not None and self.options.rate_limit < np.inf:
+            rates = list(rates)
+            rates[self.u_state] = udot = saturate(rates[self.u_state], self.options.rate_limit)
         zdot = np.concatenate(
             [true, *(np.broadcast_to(r, u.shape)[:, None] for r in rates)], axis=1
         )
@@ -170,15 +208,39 @@ class Loop:
             ratio = np.where(scale > 0, np.abs(B) / scale, np.nan)
         return zdot, u, ratio, signals, np.broadcast_to(udot, u.shape)
 
+    def _held(self, z, d):
+        """Rhs's outputs between the samples of a sampled-data law: the plant under the held u."""
+        n = self.n
+        u, udot, signals, _ = self.hold
+        x = z[:, : 2 * n]
+        ft, bt = self.plant.f_b_lists(x, self.params)
+        ua = saturate(u, self.options.saturation)
+        true = interleave(x, [ft[i] + bt[i] * ua + d[..., i] for i in range(n)])
+        zdot = np.concatenate([true, np.zeros((z.shape[0], z.shape[1] - 2 * n))], axis=1)
+        return zdot, u, np.full(u.shape, np.inf), signals, udot
+
+    def sample(self, z, t, d) -> None:
+        """Evaluate a sampled-data law at its sampling instant t: hold its u and rates.
+
+        Returns the singularity ratio of that evaluation (E,).
+        """
+        self.hold = None
+        zdot, u, ratio, signals, udot = self.rhs(z, t, d)
+        self.hold = (u, udot, signals, zdot[:, 2 * self.n :])
+        return ratio
+
     def output(self, z, t):
         """U at states z (E, 2n + states) and time t (for metrics at the grid points)."""
         n = self.n
         zs = tuple(z[:, 2 * n + j] for j in range(z.shape[1] - 2 * n))
         if self.u_state is not None:
             return zs[self.u_state]
+        if self.hold is not None:
+            return self.hold[0]
         x = z[:, : 2 * n]
-        f, b = self.plant.f_b_lists(x)  # the nominal model
-        return self.control(tuple(x[:, j] for j in range(2 * n)), f, b, zs, t)
+        y, _ = self._measured(x)
+        f, b = self.plant.f_b_lists(y)  # the nominal model
+        return self.control(tuple(y[:, j] for j in range(2 * n)), f, b, zs, t)
 
 
 def has_mismatch(plant: Plant, scenarios: Scenarios) -> bool:
@@ -263,9 +325,13 @@ def simulate(
     )
     z = np.zeros((E, nz))
     z[:, : 2 * n] = scenarios.initial_states[scen]
+    noise = scenarios.noise  # (S, N + 1, 3n) or None
+    loop.nu = None if noise is None else noise[scen, 0]
     loop.start(z, D[scen, 0])
     with np.errstate(all="ignore"):  # as in start()
         u = loop.output(z, 0.0)
+    m = options.period_steps  # a sampled-data law: evaluated every m steps, else continuous
+    n_rates = 2 * n + n_states
 
     names = obj.metric_names(plant.coordinate_names)
     itae = np.zeros((E, n))
@@ -292,6 +358,15 @@ def simulate(
     hdt = 0.5 * dt
     for k in range(N):
         t = k * dt
+        if noise is not None:  # the sensors' sample of this step, held over its stages
+            la.nu = noise[scen[active], k]
+        ratio_s = np.inf
+        if m and k % m == 0:  # a sampling instant
+            if k:  # the law's own states, forward Euler over the period
+                z[active, 2 * n : n_rates] += (m * dt) * la.hold[3]
+            with np.errstate(all="ignore"):
+                ratio_s = la.sample(z[active], t, D[scen[active], 2 * k])
+            u_all[active] = la.hold[0]  # the new u holds from t on
         za = z[active]
         d_a = D[scen[active]]
         with np.errstate(all="ignore"):  # failing elements are caught by check_state
@@ -300,8 +375,10 @@ def simulate(
             k3, _, r3, _, _ = la.rhs(za + 0.5 * dt * k2, t + 0.5 * dt, d_a[:, 2 * k + 1])
             k4, _, r4, _, _ = la.rhs(za + dt * k3, t + dt, d_a[:, 2 * k + 2])
             z_new = za + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            ratio = np.fmin(np.fmin(r1, r2), np.fmin(r3, r4))
-            ratio = np.where(np.isnan(r1 + r2 + r3 + r4), np.nan, ratio)
+            ratio = np.fmin(np.fmin(np.fmin(r1, r2), np.fmin(r3, r4)), ratio_s)
+            ratio = np.where(np.isnan(r1 + r2 + r3 + r4 + ratio_s), np.nan, ratio)
+            if noise is not None and not m:  # u at t + dt, as the next step's first stage sees it
+                la.nu = noise[scen[active], k + 1]
             u_new = np.asarray(la.output(z_new, t + dt), dtype=float)
         if record:
             for name, values in zip(loop.law.SIGNALS, sig, strict=True):
@@ -321,9 +398,11 @@ def simulate(
         itae[ia] = obj.trapezoid(itae[ia], hdt, t, t1, e_old, e_new)
         late = 1.0 if t >= late0 else 0.0
         ud = udot[good] if la.law.HAS_UDOT else 0.0
-        new = obj.effort_step(*(m[ia] for m in effort), hdt, t, t1, u_old, u_n, late, ud)
-        for m, v in zip(effort, new, strict=True):
-            m[ia] = v
+        sat = options.saturation  # the effort metrics are of the u the actuator delivers
+        ua_old, ua_new = saturate(u_old, sat), saturate(u_n, sat)
+        new = obj.effort_step(*(e[ia] for e in effort), hdt, t, t1, ua_old, ua_new, late, ud)
+        for e, v in zip(effort, new, strict=True):
+            e[ia] = v
         last_out[ia] = np.where((e_new > limits.settle_band).any(axis=1), t1, last_out[ia])
         if t1 > settle_after:
             late_peak[ia] = np.maximum(late_peak[ia], e_new.max(axis=1))
@@ -334,7 +413,7 @@ def simulate(
             traj_u[ia, k + 1] = u_n
         if not good.all():
             active = ia
-            la = loop.take(active)
+            la = la.take(np.flatnonzero(good))  # keeps what the time loop set on it
         if active.size == 0:
             break
 

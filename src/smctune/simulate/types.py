@@ -11,22 +11,35 @@ MEASUREMENTS = ("measured", "model")
 
 @dataclass(frozen=True)
 class ControllerOptions:
-    """How the controller measures the state and when its law counts as singular.
+    """How the controller measures the state, drives the actuator and is sampled.
 
     measurement : ``measured`` gives the law the true x' (accelerations,
-        disturbance included); ``model`` computes accelerations from the nominal
-        model f + b u, so no acceleration sensor is needed.
+        disturbance included, plus any acceleration noise); ``model`` computes
+        accelerations from the nominal model f + b u at the measured state, so
+        no acceleration sensor is needed.
     singular_tol : an element is ``singular`` once abs(B) < singular_tol * scale
         for the law's (B, scale) (for the ASMC, scale = Σ abs(c_{2i} b_i), so the
         test does not depend on the scale of c).
+    saturation : the actuator delivers sat(u) = clip(u, -saturation, saturation)
+        (N or N m); inf: no limit.
+    rate_limit : |u'| <= rate_limit (N/s or N m/s) for laws whose u is a state
+        integrated from u'; inf: no limit.
+    period_steps : 0 for a continuous-time law; else the law is evaluated every
+        ``period_steps`` RK4 steps and its u held in between (zero-order hold),
+        its own states advanced by forward Euler at that period.
     """
 
     measurement: str = "measured"
     singular_tol: float = 1e-6
+    saturation: float = np.inf
+    rate_limit: float = np.inf
+    period_steps: int = 0
 
     def __post_init__(self):
         if self.measurement not in MEASUREMENTS:
             raise ValueError(f"unknown measurement {self.measurement!r}; expected {MEASUREMENTS}")
+        if not (self.saturation > 0 and self.rate_limit > 0 and self.period_steps >= 0):
+            raise ValueError("saturation and rate_limit must be > 0 and period_steps >= 0")
 
 
 @dataclass(frozen=True)

@@ -112,8 +112,9 @@ def simulate(
         Use the kernel whose law evaluates the nominal model apart from the
         true plant.  By default as :func:`~smctune.simulate.reference.has_mismatch`
         decides (the set was drawn with a mismatch, or some scenario's plant
-        differs from the nominal one); forced on where none differs, it agrees
-        with the one-model kernel to round-off.
+        differs from the nominal one), and always under measurement noise (the
+        model is then evaluated at the measured states); forced on where none
+        differs, it agrees with the one-model kernel to round-off.
 
     Returns
     -------
@@ -124,6 +125,7 @@ def simulate(
     limits = limits or Limits.of(plant)
     if mismatch is None:
         mismatch = has_mismatch(plant, scenarios)
+    mismatch = mismatch or scenarios.noise is not None  # the law's model at measured states
     kernel = kernel_for(plant, controller, mismatch)
     lay = kernel.LAYOUT
     n, dt, N = plant.n, scenarios.dt, scenarios.n_steps
@@ -136,6 +138,8 @@ def simulate(
     x0 = np.zeros((S, nz))  # each scenario's initial state, the law's states 0
     x0[:, : 2 * n] = scenarios.initial_states
     D = np.array(scenarios.disturbance, dtype=float)
+    noise = scenarios.noise
+    NU = np.zeros((1, 1, 3 * n)) if noise is None else np.ascontiguousarray(noise, dtype=float)
 
     # The law's t = 0 constants by the reference's own code, element order as the reference.
     cand = np.repeat(np.arange(P), S)
@@ -147,6 +151,7 @@ def simulate(
     params = stack_params(scenarios.params, scen)
     loop = Loop(plant, controller, gains[cand], params, options, per_element, mismatch)
     n_rates = 2 * n + len(controller.states)
+    loop.nu = None if noise is None else noise[scen, 0]
     loop.start(x0[scen, :n_rates].copy(), D[scen, 0])
     ini = {k: v.reshape(P, S).T for k, v in zip(loop.law.INIT, loop.init, strict=True)}
 
@@ -181,12 +186,15 @@ def simulate(
 
     def run(a, b):
         return kernel.run(
-            unit_s[a:b], unit_lo[a:b], unit_m[a:b], x0, cst, D, lanes, float(dt), int(N),
-            options.measurement == "measured", float(options.singular_tol), lim_angle, lim_rail,
-            float(limits.diverge_limit), float(limits.settle_band), settle_after, last_out0,
-            compact, bool(record), traj, z_out, met, code, t_fail,
+            unit_s[a:b], unit_lo[a:b], unit_m[a:b], x0, cst, D, NU, lanes, float(dt), int(N),
+            law, lim_angle, lim_rail, float(limits.diverge_limit), float(limits.settle_band),
+            settle_after, last_out0, compact, bool(record), traj, z_out, met, code, t_fail,
         )  # fmt: skip
 
+    law = (
+        options.measurement == "measured", float(options.singular_tol),
+        float(options.saturation), float(options.rate_limit), int(options.period_steps),
+    )  # fmt: skip
     spans = [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
     if len(spans) == 1:
         compactions = run(*spans[0])

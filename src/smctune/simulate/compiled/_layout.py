@@ -16,7 +16,7 @@ LANES = 32
 
 # Positions in a layout tuple (:func:`make_layout`).
 (ZA, ZS, KA, ROK, LIM_A, LIM_R, ALIVE, CODE, T_FAIL, FLAGS, MET, G, SCRATCH, TOTAL,
- N, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT) = range(23)  # fmt: skip
+ N, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT, UH, RH) = range(25)  # fmt: skip
 # Metric rows after the n ITAE rows: ITAU, max |u|, total variation of u, energy of u,
 # total variation in the horizon's second half, max |u'|, last time outside the band,
 # the largest |position| after the settling deadline.
@@ -46,10 +46,12 @@ def make_layout(
     met : n + 8 rows: ITAE (n), then :data:`N_METRICS_EXTRA`.
     sig, udot : the law's n_signals signals and u' at the step's start
         (written by its first stage).
+    uh, rh : a sampled-data law's held u (1 row) and the rates of its
+        n_states states (written by its sample).
     g : the n_lane per-element constants (gains and what depends only on them).
     scratch : n_scratch rows passed between a stage's loops.
     total : rows in all; then n, nz, u_row, n_lane, time, n_rates, sig,
-        n_signals and udot.
+        n_signals, udot, uh and rh.
     """
     n_rates = 2 * n + n_states
     nz = max(n_rates, u_row + 1)
@@ -65,8 +67,10 @@ def make_layout(
     met = flags + 5
     sig = met + n + N_METRICS_EXTRA
     udot = sig + n_signals
-    g = udot + 1
+    uh = udot + 1
+    rh = uh + 1
+    g = rh + n_states
     scratch = g + n_lane
     total = scratch + n_scratch
     return (za, zs, ka, rok, lim_a, lim_r, alive, code, t_fail, flags, met, g, scratch, total,
-            n, nz, u_row, n_lane, time, n_rates, sig, n_signals, udot)  # fmt: skip
+            n, nz, u_row, n_lane, time, n_rates, sig, n_signals, udot, uh, rh)  # fmt: skip

@@ -43,6 +43,7 @@ from smctune.simulate.compiled._layout import (
     N_RATES,
     N_SIG,
     NZ,
+    RH,
     ROK,
     SIG,
     T_FAIL,
@@ -50,11 +51,13 @@ from smctune.simulate.compiled._layout import (
     TOTAL,
     U_ROW,
     UDOT,
+    UH,
     ZA,
     ZS,
     G,
     N,
 )
+from smctune.simulate.compiled._ops import saturate
 
 # Steps per epoch: a failed lane costs at most this many more steps.
 EPOCH = 32
@@ -87,8 +90,10 @@ def _copy_rows(w, dst, src, count):
 
 
 @njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after):
+def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, usat):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
+
+    The effort metrics are of the u the actuator delivers, sat(u) within ``usat``.
 
     Status as :func:`smctune.simulate.reference.check_state` (singular >
     diverged > angle > rail: a singular law causes whatever else fails in
@@ -140,8 +145,9 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after):
         old = (w[m + p], w[m + L + p], w[m + 2 * L + p], w[m + 3 * L + p], w[m + 4 * L + p],
                w[m + 5 * L + p])  # fmt: skip
         new = effort_step(
-            old[0], old[1], old[2], old[3], old[4], old[5], hdt, t, t1, w[za + u_row + p],
-            w[zs + u_row + p], late, w[udot + p],
+            old[0], old[1], old[2], old[3], old[4], old[5], hdt, t, t1,
+            saturate(w[za + u_row + p], usat), saturate(w[zs + u_row + p], usat), late,
+            w[udot + p],
         )  # fmt: skip
         for r in range(6):
             w[m + r * L + p] = new[r] if good else old[r]
@@ -198,10 +204,17 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
 
 @njit(inline="always")
 def step_unit(
-    rhs, output, lay, w, s, k0, k1, cst_s, D, dt, measured, tol, diverge_limit, band,
-    settle_after, late0, record, traj, idx,
+    rhs, output, lay, w, s, k0, k1, cst_s, D, NU, dt, measured, tol, usat, rlim, period,
+    diverge_limit, band, settle_after, late0, record, traj, idx,
 ):  # fmt: skip
     """Integrate a unit over steps [k0, k1); stops early once no lane is alive.
+
+    A sampled-data law (``period`` > 0 steps) is evaluated at the sampling
+    steps only, by one first stage with nothing integrated (its u and rates go
+    to the held rows, its signals, u' and singularity test as in any first
+    stage); the steps are then integrated with u held and the law's states
+    still, which advance by forward Euler over the period at the next sample,
+    as in the reference.
 
     Parameters
     ----------
@@ -211,6 +224,9 @@ def step_unit(
     s : int, its scenario.
     cst_s : ndarray (n_const,), the plant constants of scenario s.
     D : ndarray (S, 2N + 1, n), the disturbance on the half-step grid.
+    NU : ndarray (S, N + 1, 3n), the sensors' noise per step (or (1, 1, 3n) of zeros:
+        exact sensors); only the two-model kernel reads it.
+    usat, rlim : the actuator's saturation and the rate limit of a state u (inf: none).
     band, settle_after : the settling band (rad or m) and the deadline (s) after
         which the largest |position| is kept.
     late0 : the second half of the horizon starts here (s).
@@ -226,6 +242,8 @@ def step_unit(
     za, zs, rok, alive = lay[ZA] * L, lay[ZS] * L, lay[ROK] * L, lay[ALIVE] * L
     hdt = 0.5 * dt
     dt6 = dt / 6.0
+    held = period > 0
+    noisy = NU.shape[0] > 1 or NU.shape[1] > 1
     n_alive = 0
     for p in range(L):
         n_alive += 1 if w[alive + p] > 0.0 else 0
@@ -234,22 +252,48 @@ def step_unit(
             break
         t = k * dt
         t1 = (k + 1) * dt
-        # RK4 with the reference's stage times and operation order.
+        nu = NU[s, k] if noisy else NU[0, 0]
         for p in range(L):
             w[rok + p] = 1.0
+        if held and k % period == 0:  # a sample: one first stage, nothing integrated
+            _advance_held(lay, w, k, period * dt)
+            _copy_rows(w, zs, za, lay[NZ])
+            rhs(w, True, 1.0, 0.0, False, t, D[s, 2 * k], nu, cst_s, measured, tol, usat, rlim,
+                False)  # fmt: skip
+            if lay[U_ROW] >= lay[N_RATES]:  # a computed u: held from t on
+                _copy_rows(w, za + lay[U_ROW] * L, lay[UH] * L, 1)
+        # RK4 with the reference's stage times and operation order.
         _copy_rows(w, zs, za, lay[NZ])
-        rhs(w, True, 1.0, hdt, False, t, D[s, 2 * k], cst_s, measured, tol)
-        rhs(w, False, 2.0, hdt, False, t + hdt, D[s, 2 * k + 1], cst_s, measured, tol)
-        rhs(w, False, 2.0, dt, False, t + hdt, D[s, 2 * k + 1], cst_s, measured, tol)
-        rhs(w, False, 1.0, dt6, True, t + dt, D[s, 2 * k + 2], cst_s, measured, tol)
-        output(w, t1, cst_s)
+        d1, d2, d3 = D[s, 2 * k], D[s, 2 * k + 1], D[s, 2 * k + 2]
+        rhs(w, True, 1.0, hdt, False, t, d1, nu, cst_s, measured, tol, usat, rlim, held)
+        rhs(w, False, 2.0, hdt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held)
+        rhs(w, False, 2.0, dt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held)
+        rhs(w, False, 1.0, dt6, True, t + dt, d3, nu, cst_s, measured, tol, usat, rlim, held)
+        # u at t + dt as the next step's first stage sees it: with its sample of the noise.
+        output(w, t1, NU[s, k + 1] if noisy else nu, cst_s, held)
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
-        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after)
+        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, usat)
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
+
+
+@njit(inline="always")
+def _advance_held(lay, w, k, period_s):
+    """At a sampled-data law's sample k > 0: its states by forward Euler over the period.
+
+    z += period_s * (the rates held since the last sample), in lanes still alive.
+    """
+    L = LANES
+    za, rh, alive = lay[ZA] * L, lay[RH] * L, lay[ALIVE] * L
+    if k > 0:
+        for j in range(2 * lay[N], lay[N_RATES]):
+            r = rh + (j - 2 * lay[N]) * L
+            for p in range(L):
+                i = za + j * L + p
+                w[i] = fma(period_s, w[r + p], w[i]) if w[alive + p] > 0.0 else w[i]
 
 
 @njit(inline="always")
@@ -275,7 +319,7 @@ def _record_states(lay, w, s, k, traj, idx):
 
 
 @njit(inline="always")
-def no_output(w, t, cst):
+def no_output(w, t, nu, cst, hold):
     """The ``output`` of laws whose u is a state: nothing to compute."""
 
 
@@ -368,7 +412,7 @@ def _pad(Wn, idxn, nu, fill, alive, n_rows):
 
 @njit(inline="always")
 def run_units(
-    rhs, output, lay, unit_s, unit_lo, unit_m, x0, cst, D, lanes, dt, n_steps, measured, tol,
+    rhs, output, lay, unit_s, unit_lo, unit_m, x0, cst, D, NU, lanes, dt, n_steps, law,
     lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record, traj,
     z_out, met_out, code_out, tfail_out,
 ):  # fmt: skip
@@ -378,9 +422,11 @@ def run_units(
     scenario unit_s[u] (units grouped by scenario); see :func:`step_unit`,
     :func:`store_lane` and :func:`compact_units`.  ``compact`` False runs one
     epoch (the whole horizon), with the same results bit for bit; recording
-    (``record``, into ``traj``) needs it False.  Returns the number of
-    compactions.
+    (``record``, into ``traj``) needs it False.  ``law``: (measured, tol, usat,
+    rlim, period), the controller's options (one tuple: a call of more than 30
+    arguments is one numba cannot inline).  Returns the number of compactions.
     """
+    measured, tol, usat, rlim, period = law
     L = LANES
     U = unit_s.shape[0]
     W = np.zeros((U, lay[TOTAL] * L))
@@ -393,6 +439,7 @@ def run_units(
     compactions = 0
     late0 = 0.5 * n_steps * dt
     za, zs, u_row = lay[ZA] * L, lay[ZS] * L, lay[U_ROW] * L
+    noisy = NU.shape[0] > 1 or NU.shape[1] > 1
     for u in range(U):
         w = W[u]
         init_unit(
@@ -401,7 +448,7 @@ def run_units(
         )  # fmt: skip
         if lay[U_ROW] >= lay[N_RATES]:  # u is computed from the state: u(0) too
             _copy_rows(w, zs, za, lay[NZ])
-            output(w, 0.0, cst[us[u]])
+            output(w, 0.0, NU[us[u], 0] if noisy else NU[0, 0], cst[us[u]], False)
             _copy_rows(w, za + u_row, zs + u_row, 1)
         if record:
             _record_states(lay, w, us[u], 0, traj, idx[u])
@@ -410,8 +457,9 @@ def run_units(
         k1 = n_steps if not compact else min(n_steps, k0 + EPOCH)
         for u in range(U):
             n_alive[u] = step_unit(
-                rhs, output, lay, W[u], us[u], k0, k1, cst[us[u]], D, dt, measured, tol,
-                diverge_limit, band, settle_after, late0, record, traj, idx[u],
+                rhs, output, lay, W[u], us[u], k0, k1, cst[us[u]], D, NU, dt, measured, tol,
+                usat, rlim, period, diverge_limit, band, settle_after, late0, record, traj,
+                idx[u],
             )  # fmt: skip
         k0 = k1
         if k0 < n_steps:
@@ -425,7 +473,9 @@ def run_units(
             w = W[u]
             s = us[u]
             _copy_rows(w, zs, za, lay[NZ])
-            rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], cst[s], measured, tol)
+            nu = NU[s, n_steps] if noisy else NU[0, 0]
+            rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s], measured,
+                tol, usat, rlim, period > 0)  # fmt: skip
             _record_signals(lay, w, s, n_steps, traj, idx[u])
     for u in range(U):
         for p in range(L):

@@ -21,3 +21,9 @@ def tanh(x):
     m = expm1(-2.0 * abs(x))
     t = -m / (2.0 + m)
     return t if x >= 0.0 else -t
+
+
+@njit(inline="always")
+def saturate(u, limit):
+    """U within [-limit, limit]; NaN stays NaN (as the reference's)."""
+    return limit if u > limit else (-limit if u < -limit else u)

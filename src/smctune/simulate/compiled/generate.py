@@ -20,6 +20,15 @@ unit, a few short loops:
 
 5. the law's rates, u', signals and singularity test, then the RK4 sums.
 
+The actuator's saturation (``USAT``) and a rate limit on a state u
+(``RLIM``) are selects, exact no-ops at their default of inf.  With ``hold``
+set (between the samples of a sampled-data law) u is the held row ``uh`` and
+the law's own states do not move; its sample (``hold`` False) also stores u
+and the law's rates in the rows ``uh`` and ``rh``.  The two-model (mismatch)
+kernel evaluates the law's nominal model at the measured states
+XM = x + nu (the sensors' noise of the step, 0 when exact), with trig terms
+of its own, and the true plant at x.
+
 When u is not a state of the law (an LQR, a classical SMC), the module also
 has ``output``, u at the stage state, which the time loop calls after every
 step for the metrics.  Subexpressions of plant parameters only become
@@ -78,21 +87,26 @@ MISMATCH = {mismatch}
 
 RUN_SOURCE = '''@njit(nogil=True, error_model="numpy", cache=True)
 def run(
-    unit_s, unit_lo, unit_m, x0, cst, D, lanes, dt, n_steps, measured, tol,
-    lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record,
-    traj, z_out, met_out, code_out, tfail_out,
+    unit_s, unit_lo, unit_m, x0, cst, D, NU, lanes, dt, n_steps, law, lim_angle, lim_rail,
+    diverge_limit, band, settle_after, last_out0, compact, record, traj, z_out, met_out,
+    code_out, tfail_out,
 ):
     """Integrate a group of work units (see smctune.simulate.compiled._loop)."""
     return run_units(
-        rhs, {output}, LAYOUT, unit_s, unit_lo, unit_m, x0, cst, D, lanes, dt, n_steps,
-        measured, tol, lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0,
-        compact, record, traj, z_out, met_out, code_out, tfail_out,
+        rhs, {output}, LAYOUT, unit_s, unit_lo, unit_m, x0, cst, D, NU, lanes, dt, n_steps, law,
+        lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record,
+        traj, z_out, met_out, code_out, tfail_out,
     )
 '''
 
 
 def _sym(name):
     return sp.Symbol(name, real=True)
+
+
+def _clip(expr, limit):
+    """Expr within [-limit, limit], as selects (NaN passes through, so a failing lane fails)."""
+    return sp.Piecewise((limit, expr > limit), (-limit, expr < -limit), (expr, True))
 
 
 def kernel_source(
@@ -127,16 +141,33 @@ class _PairKernel:
         self.D = [_sym(f"d{i}") for i in range(n)]
         self.MEAS = _sym("MEAS")  # 1.0: the law sees the true accelerations, 0.0: the model's
         self.MODEL = _sym("MODEL")  # 1.0 - MEAS
+        self.USAT, self.RLIM, self.HOLD = _sym("USAT"), _sym("RLIM"), _sym("HOLD")
+        self.UA = _sym("UA")  # the u the actuator delivers
         self.trig = trig_terms(model, [*model.M, *model.h, *model.e])
         self.params = {p: _sym(f"P_{p.name}") for p in model.params}  # the true plant's
-        # The law's model: the nominal parameters, or the true ones when they are the same.
-        self.nominal = {p: _sym(f"PN_{p.name}") for p in model.params} if mismatch else self.params
         X = self.X
+        self.NU = [_sym(f"NU{j}") for j in range(3 * n)]  # the sensors' noise, per step
+        if mismatch:  # the law's model: nominal parameters at the measured states
+            self.nominal = {p: _sym(f"PN_{p.name}") for p in model.params}
+            self.XM = [_sym(f"XM{j}") for j in range(2 * n)]
+            self.trig_m = [
+                type(t)(t.arg, _sym(f"{t.sin}m"), _sym(f"{t.cos}m"), t.index, t.parts)
+                for t in self.trig
+            ]
+        else:  # the true plant's, computed once
+            self.nominal, self.XM, self.trig_m = self.params, X, self.trig
+        XM = self.XM
         states = {model.q[i]: X[2 * i] for i in range(n)}
         states |= {model.qd[i]: X[2 * i + 1] for i in range(n)}
         self.rename = states | self.params
-        self.model_rename = states | self.nominal
-        self.variables = [*X, *self.AS, *(t.sin for t in self.trig), *(t.cos for t in self.trig)]
+        measured = {model.q[i]: XM[2 * i] for i in range(n)}
+        measured |= {model.qd[i]: XM[2 * i + 1] for i in range(n)}
+        measured |= {t.sin: m.sin for t, m in zip(self.trig, self.trig_m, strict=True)}
+        measured |= {t.cos: m.cos for t, m in zip(self.trig, self.trig_m, strict=True)}
+        self.model_rename = measured | self.nominal
+        trig = [*self.trig, *(self.trig_m if mismatch else [])]
+        self.variables = [*dict.fromkeys([*X, *XM]), *self.AS, *(t.sin for t in trig),
+                          *(t.cos for t in trig)]  # fmt: skip
         self.lane_symbols = set(self.sig.gains.values()) | set(self.sig.init.values())
         self.hoisted = Hoisted(set(self.params.values()) | set(self.nominal.values()),
                                self.lane_symbols)  # fmt: skip
@@ -200,29 +231,30 @@ class _PairKernel:
         """What the law's symbols stand for in the kernel."""
         n, sig, X, XD = self.n, self.sig, self.X, self.XD
         m = {sig.f[i]: self.f[i] for i in range(n)} | {sig.b[i]: self.b[i] for i in range(n)}
-        m |= {XD[2 * i]: X[2 * i + 1] for i in range(n)}
+        m |= {X[j]: self.XM[j] for j in range(2 * n)}  # the law sees measured states
+        m |= {XD[2 * i]: self.XM[2 * i + 1] for i in range(n)}
         m |= {XD[2 * i + 1]: self.AS[i] for i in range(n)}
-        self.law_map = m
+        self.law_map = {k: v for k, v in m.items() if k != v}
 
     def law_expr(self, expr):
         return self.hoisted([sp.sympify(expr).xreplace(self.law_map)])[0]
 
     # -- loops ---------------------------------------------------------------------------
     def _loops(self) -> list[LaneLoop]:
-        n, law = self.n, self.law
-        values = list(self.value_pairs)
-        if self.controller.control_state is None:
-            values.append((self.U, self.law_expr(law.u)))
+        n = self.n
+        values = self._measured_pairs() + list(self.value_pairs) + self._u_pairs()
+        values.append((self.UA, _clip(self.U, self.USAT)))
+        UA, NU = self.UA, self.NU
         for i in range(n):
             am = _sym(f"AM{i}")  # the model's acceleration
-            values.append((am, self.f[i] + self.b[i] * self.U))
-            if self.mismatch:  # seen: exactly the true one, or the model's
+            values.append((am, self.f[i] + self.b[i] * UA))
+            if self.mismatch:  # seen: the true one through the sensors, or the model's
                 # In the matched kernel's order, so equal parameters give equal bits.
                 at = _sym(f"ATM{i}")
                 values += [
-                    (at, self.ft[i] + self.bt[i] * self.U),
+                    (at, self.ft[i] + self.bt[i] * UA),
                     (self.AT[i], at + self.D[i]),
-                    (self.AS[i], self.MEAS * self.AT[i] + self.MODEL * am),
+                    (self.AS[i], self.MEAS * (self.AT[i] + NU[2 * n + i]) + self.MODEL * am),
                 ]
             else:
                 values += [(self.AT[i], am + self.D[i]), (self.AS[i], am + self.MEAS * self.D[i])]
@@ -236,14 +268,31 @@ class _PairKernel:
         self.timed = timed
         return [*loops, rates]
 
+    def _measured_pairs(self) -> list:
+        """XM = x + nu, the states the law measures (the two-model kernel's)."""
+        if not self.mismatch:
+            return []
+        return [(self.XM[j], self.X[j] + self.NU[j]) for j in range(2 * self.n)]
+
+    def _u_pairs(self) -> list:
+        """U when the law computes it: the law's, or the held one between samples."""
+        if self.controller.control_state is not None:
+            return []
+        law_u = _sym("ULAW")
+        held = sp.Piecewise((_sym("UH"), self.HOLD > 0.5), (law_u, True))
+        return [(law_u, self.law_expr(self.law.u)), (self.U, held)]
+
     def _projections(self) -> LaneLoop:
-        """Pf and pb by the chain rule on the kernel's own symbols, through z = M'y."""
-        n, X, AS, y = self.n, self.X, self.AS, self.y
-        rates_of = {X[2 * i]: X[2 * i + 1] for i in range(n)}
-        rates_of |= {X[2 * i + 1]: AS[i] for i in range(n)}
+        """Pf and pb by the chain rule on the kernel's own symbols, through z = M'y.
+
+        Of the law's model: at the measured states, along the seen x'.
+        """
+        n, XM, AS, y = self.n, self.XM, self.AS, self.y
+        rates_of = {XM[2 * i]: XM[2 * i + 1] for i in range(n)}
+        rates_of |= {XM[2 * i + 1]: AS[i] for i in range(n)}
         pairs = []
-        for t in self.trig:  # each trig term's rate: its argument's rate times the other
-            rate = t.arg.xreplace(self.rename).xreplace({X[2 * i]: X[2 * i + 1] for i in range(n)})
+        for t in self.trig_m:  # each trig term's rate: its argument's rate times the other
+            rate = t.arg.xreplace({self.model.q[i]: XM[2 * i + 1] for i in range(n)})
             ds, dc = _sym(f"D{t.sin}"), _sym(f"D{t.cos}")
             pairs += [(ds, t.cos * rate), (dc, -t.sin * rate)]
             rates_of |= {t.sin: ds, t.cos: dc}
@@ -273,10 +322,14 @@ class _PairKernel:
     def _rates(self) -> tuple[LaneLoop, dict]:
         """The law's rates, signals, u' and singularity test, then the RK4 sums."""
         n, law, sig, X = self.n, self.law, self.sig, self.X
+        # A state u's rate (and u') within the rate limit: clipped after the program.
+        limited = self.controller.control_state
+        raw = {f"R_{limited}": f"RR_{limited}", "UD": "UR"} if limited is not None else {}
         out = {f"R_{k}": sp.sympify(law.rates.get(k, 0)) for k in sig.states}
         out |= {f"SG_{k}": sp.sympify(v) for k, v in law.signals.items()}
         if law.udot is not None:
             out["UD"] = sp.sympify(law.udot)
+        out = {raw.get(k, k): v for k, v in out.items()}
         if law.singular is not None:
             out |= {"SB": sp.sympify(law.singular[0]), "SS": sp.sympify(law.singular[1])}
         names = list(out)
@@ -290,34 +343,45 @@ class _PairKernel:
                 if sig.t in f.free_symbols and f.free_symbols <= steady:
                     timed.setdefault(f, _sym(f"TF{len(timed)}"))
         exprs = [e.xreplace(timed) for e in exprs]
-        loop = LaneLoop(program_pairs(straight_line(dict(zip(names, exprs, strict=True)), "_r")))
+        pairs = program_pairs(straight_line(dict(zip(names, exprs, strict=True)), "_r"))
+        pairs += [(_sym(k), _clip(_sym(v), self.RLIM)) for k, v in raw.items() if v in out]
+        loop = LaneLoop(pairs)
         L = LANES
-        for r, k in enumerate(law.signals):  # recorded at the step's start (the first stage)
+        # ``fresh``: the step's first stage, unless the law is held (then its sample wrote these).
+        for r, k in enumerate(law.signals):  # recorded at the step's start
             row = f"w[sig + {r * L} + p]"
-            loop.tail.append(f"{row} = SG_{k} if first else {row}")
+            loop.tail.append(f"{row} = SG_{k} if fresh else {row}")
         if law.udot is not None:
-            loop.tail.append("w[ud + p] = UD if first else w[ud + p]")
+            loop.tail.append("w[ud + p] = UD if fresh else w[ud + p]")
         if law.singular is not None:
             loop.tail.append(
-                "w[rok + p] = w[rok + p] if (SS > 0.0) & (abs(SB) >= tol * SS) else 0.0"
+                "w[rok + p] = w[rok + p] if hold or ((SS > 0.0) & (abs(SB) >= tol * SS)) else 0.0"
             )
+        if self.controller.control_state is None:
+            loop.tail.append("w[uh + p] = U if fresh else w[uh + p]")
         stores = [(2 * i, X[2 * i + 1]) for i in range(n)]
         stores += [(2 * i + 1, self.AT[i]) for i in range(n)]
-        stores += [(2 * n + k, _sym(f"R_{name}")) for k, name in enumerate(sig.states)]
+        for k, name in enumerate(sig.states):  # the law's states stand still while it is held
+            loop.tail.append(f"w[rh + {k * L} + p] = R_{name} if fresh else w[rh + {k * L} + p]")
+            stores.append((2 * n + k, f"(0.0 if hold else R_{name})"))
         for row, rate in sorted(stores, key=lambda t: t[0]):
             loop.tail.append(f"rk4_store(w, {row}, p, {rate}, za, zs, ka, first, wk, h, final)")
         loop.tail_reads = {X[2 * i + 1] for i in range(n)} | set(self.AT)
+        loop.tail_reads |= {_sym(f"R_{name}") for name in sig.states}
+        if self.controller.control_state is None:
+            loop.tail_reads.add(self.U)
         return loop, timed
 
     def _output_loop(self) -> LaneLoop:
         """U at the stage state: the values it needs, then a store to the state's u row."""
-        need = free_symbols([(self.U, self.law_expr(self.law.u))])
+        u_pairs = self._u_pairs()
+        need = free_symbols(u_pairs)
         pairs = []
-        for sym, expr in reversed(self.value_pairs):
+        for sym, expr in reversed(self._measured_pairs() + self.value_pairs):
             if sym in need:
                 pairs.append((sym, expr))
                 need |= sp.sympify(expr).free_symbols
-        pairs = [*reversed(pairs), (self.U, self.law_expr(self.law.u))]
+        pairs = [*reversed(pairs), *u_pairs]
         return LaneLoop(pairs, tail=[f"w[zs + {self.u_row * LANES} + p] = U"])
 
     # -- the module ----------------------------------------------------------------------
@@ -332,15 +396,18 @@ class _PairKernel:
         consts += sorted(used & params, key=by_name)  # parameters the hoisting left bare
         lane_raw = sorted(used & self.lane_symbols, key=by_name)
         lane_list = sorted(self.hoisted.element, key=lambda s: int(s.name[1:])) + lane_raw
-        scalars = set(consts) | {sig.t, self.MEAS, self.MODEL} | set(self.D)
+        scalars = set(consts) | {sig.t, self.MEAS, self.MODEL, *self.D, *self.NU}
+        scalars |= {self.USAT, self.RLIM, self.HOLD}
         X = self.X
         where = {X[j]: f"w[zs + {j * L} + p]" for j in range(2 * n)}
         where |= {s: f"w[zs + {(2 * n + k) * L} + p]" for k, s in enumerate(self.states)}
         where |= {s: f"w[g + {r * L} + p]" for r, s in enumerate(lane_list)}
-        for r, term in enumerate(self.trig):
+        where[_sym("UH")] = "w[uh + p]"
+        trig = [*self.trig, *(self.trig_m if self.mismatch else [])]
+        for r, term in enumerate(trig):
             where[term.sin] = f"w[sc + {2 * r * L} + p]"
             where[term.cos] = f"w[sc + {(2 * r + 1) * L} + p]"
-        first = 2 * len(self.trig)
+        first = 2 * len(trig)
         if self.timed:  # the time functions keep their rows between stages
             where |= {
                 s: f"w[sc + {(first + r) * L} + p]" for r, s in enumerate(self.timed.values())
@@ -354,6 +421,7 @@ class _PairKernel:
         layout = make_layout(
             n, len(self.states), self.u_row, len(lane_list), n_scratch, len(self.law.signals)
         )
+        self.trig_rows = {id(t): r for r, t in enumerate(trig)}
 
         text = HEADER.format(
             plant=self.plant.name,
@@ -398,26 +466,33 @@ class _PairKernel:
             f"zs, za, ka, rok = {zs * L}, {za * L}, {ka * L}, {rok * L}",
             f"g, sc, tc = {layout[11] * L}, {layout[12] * L}, {layout[18] * L}",
             f"sig, ud = {layout[20] * L}, {layout[22] * L}",
+            f"uh, rh = {layout[23] * L}, {layout[24] * L}",
             *[f"{s} = cst[{j}]" for j, s in enumerate(consts)],
             f"{sig.t} = t",
+            "HOLD = 1.0 if hold else 0.0",
+            *([f"NU{j} = nu[{j}]" for j in range(3 * n)] if self.mismatch else []),
         ]
         body = [*head, *[f"d{i} = d[{i}]" for i in range(n)], "MEAS = 1.0 if measured else 0.0"]
-        body.append("MODEL = 1.0 - MEAS")
-        body += self._trig_lines() + body_lines
+        body += ["MODEL = 1.0 - MEAS", "USAT, RLIM = usat, rlim", "fresh = first and not hold"]
+        body += self._trig_lines(self.trig)
+        body += self._trig_lines(self.trig_m) if self.mismatch else []
+        body += body_lines
         out += [
             '@njit(error_model="numpy")',
-            "def rhs(w, first, wk, h, final, t, d, cst, measured, tol):",
+            "def rhs(w, first, wk, h, final, t, d, nu, cst, measured, tol, usat, rlim, hold):",
             '    """One RK4 stage of the LANES lanes of a unit (see ...compiled.generate)."""',
             *[f"    {line}" for line in body],
             "",
             "",
         ]
         if output is not None:
-            trig_used = {t.sin for t in self.trig} | {t.cos for t in self.trig}
-            trig = self._trig_lines() if output.reads & trig_used else []
+            trig = []
+            for terms in [self.trig, self.trig_m] if self.mismatch else [self.trig]:
+                used = {t.sin for t in terms} | {t.cos for t in terms}
+                trig += self._trig_lines(terms) if output.reads & used else []
             out += [
                 '@njit(error_model="numpy")',
-                "def output(w, t, cst):",
+                "def output(w, t, nu, cst, hold):",
                 '    """u at the stage state (rows zs), into its row of zs."""',
                 *[f"    {line}" for line in head + trig + out_lines],
                 "",
@@ -426,27 +501,36 @@ class _PairKernel:
         out.append(RUN_SOURCE.format(output="output" if output is not None else "no_output"))
         return "\n".join(out)
 
-    def _trig_lines(self) -> list[str]:
-        coords = [t.index for t in self.trig if t.index is not None]
+    def _trig_lines(self, terms) -> list[str]:
+        """The trig loop of ``terms``: the true states' (``self.trig``) or the measured ones'."""
+        coords = [t.index for t in terms if t.index is not None]
         if not coords:
             return []
         L = LANES
-        rows = " and ".join(f"all_small(w, zs + {2 * i * L})" for i in coords)
-        return [
-            f"if {rows}:  # the polynomials alone, bit for bit the same",
-            *_trig_loop(self.trig, "sincos_small"),
-            "else:",
-            *_trig_loop(self.trig, "sincos"),
-        ]
+        rows = {id(t): self.trig_rows[id(t)] for t in terms}
+        if terms is self.trig:
+            test = " and ".join(f"all_small(w, zs + {2 * i * L})" for i in coords)
+            return [
+                f"if {test}:  # the polynomials alone, bit for bit the same",
+                *_trig_loop(terms, rows, "sincos_small"),
+                "else:",
+                *_trig_loop(terms, rows, "sincos"),
+            ]
+        # The measured states: x + nu, by the general sincos (the same bits where both apply).
+        return [line[4:] for line in _trig_loop(terms, rows, "sincos", noise=True)]
 
 
-def _trig_loop(trig, fn) -> list[str]:
-    """The trig loop: ``fn`` of each coordinate, then sums of arguments by the identities."""
+def _trig_loop(trig, rows, fn, noise=False) -> list[str]:
+    """The trig loop: ``fn`` of each coordinate (plus its noise), then sums of arguments by the
+    identities; term t's sine and cosine go to scratch rows 2 rows[id(t)] and the next.
+    """
     L = LANES
     lines = ["    for p in range(LANES):"]
-    for r, t in enumerate(trig):
+    for t in trig:
+        r = rows[id(t)]
         if t.parts is None:
-            lines.append(f"        {t.sin}, {t.cos} = {fn}(w[zs + {2 * t.index * L} + p])")
+            arg = f"w[zs + {2 * t.index * L} + p]" + (f" + NU{2 * t.index}" if noise else "")
+            lines.append(f"        {t.sin}, {t.cos} = {fn}({arg})")
         else:
             a, b, sign = trig[t.parts[0]], trig[t.parts[1]], t.parts[2]
             op, back = ("+", "-") if sign > 0 else ("-", "+")
