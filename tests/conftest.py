@@ -26,6 +26,15 @@ def controller(request):
     return CONTROLLERS[request.param]()
 
 
+def pytest_collection_modifyitems(items):
+    """Tests of one plant x controller pair run on one worker of a parallel session
+    (``--dist loadgroup``), so that each pair's kernels are compiled once, not once per worker."""
+    for item in items:
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        if "plant" in params and "controller" in params:
+            item.add_marker(pytest.mark.xdist_group(f"{params['plant']}-{params['controller']}"))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
