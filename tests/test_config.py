@@ -179,3 +179,14 @@ def test_a_misspelt_required_key_is_named_as_unknown(tmp_path):
     bad.write_text('[plant]\nname = "dipc"\n\n[scenario.initial]\nhalf_width = [0.1, 0, 0]\n')
     with pytest.raises(UserError, match=r"typo.toml: scenario.initial.half_width: unknown key"):
         config.load(bad)
+
+
+def test_an_override_switches_on_an_optional_table_that_is_off():
+    """A saved run's config holds its off tables as None ([scenario.noise], [scenario.initial]);
+    ``--set`` into one of them switches it on, while a key below a value is still an error."""
+    data = config.Config().model_dump(mode="json")
+    assert data["scenario"]["noise"] is None and data["scenario"]["initial"] is None
+    out = config.apply_overrides(data, ["scenario.noise.state_std=[0.1,0,0.1,0,0,0]"])
+    assert config.validate(out).scenario.noise.state_std == [0.1, 0, 0.1, 0, 0, 0]
+    with pytest.raises(UserError, match="'t_final' is not a table"):
+        config.apply_overrides(data, ["scenario.t_final.x=1"])

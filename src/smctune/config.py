@@ -500,7 +500,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         path, value = parse_override(item)
         node = data
         for part in path[:-1]:
-            child = node.setdefault(part, {})
+            if node.get(part) is None:  # absent, or an optional table that is off
+                node[part] = {}
+            child = node[part]
             if not isinstance(child, dict):
                 raise UserError(f"--set {item}: {part!r} is not a table")
             node = child

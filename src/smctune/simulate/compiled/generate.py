@@ -242,7 +242,7 @@ class _PairKernel:
     # -- loops ---------------------------------------------------------------------------
     def _loops(self) -> list[LaneLoop]:
         n = self.n
-        values = self._measured_pairs() + list(self.value_pairs) + self._u_pairs()
+        values = list(self.value_pairs) + self._u_pairs()
         values.append((self.UA, _clip(self.U, self.USAT)))
         UA, NU = self.UA, self.NU
         for i in range(n):
@@ -267,12 +267,6 @@ class _PairKernel:
             loops.insert(0, LaneLoop(tf, tail=["w[tc + p] = t"], guard="w[tc] != t"))
         self.timed = timed
         return [*loops, rates]
-
-    def _measured_pairs(self) -> list:
-        """XM = x + nu, the states the law measures (the two-model kernel's)."""
-        if not self.mismatch:
-            return []
-        return [(self.XM[j], self.X[j] + self.NU[j]) for j in range(2 * self.n)]
 
     def _u_pairs(self) -> list:
         """U when the law computes it: the law's, or the held one between samples."""
@@ -377,7 +371,7 @@ class _PairKernel:
         u_pairs = self._u_pairs()
         need = free_symbols(u_pairs)
         pairs = []
-        for sym, expr in reversed(self._measured_pairs() + self.value_pairs):
+        for sym, expr in reversed(self.value_pairs):
             if sym in need:
                 pairs.append((sym, expr))
                 need |= sp.sympify(expr).free_symbols
@@ -403,6 +397,8 @@ class _PairKernel:
         where |= {s: f"w[zs + {(2 * n + k) * L} + p]" for k, s in enumerate(self.states)}
         where |= {s: f"w[g + {r * L} + p]" for r, s in enumerate(lane_list)}
         where[_sym("UH")] = "w[uh + p]"
+        if self.mismatch:  # the measured states, x + nu: read where they are used
+            where |= {self.XM[j]: f"(w[zs + {j * L} + p] + NU{j})" for j in range(2 * n)}
         trig = [*self.trig, *(self.trig_m if self.mismatch else [])]
         for r, term in enumerate(trig):
             where[term.sin] = f"w[sc + {2 * r * L} + p]"
@@ -516,8 +512,20 @@ class _PairKernel:
                 "else:",
                 *_trig_loop(terms, rows, "sincos"),
             ]
-        # The measured states: x + nu, by the general sincos (the same bits where both apply).
-        return [line[4:] for line in _trig_loop(terms, rows, "sincos", noise=True)]
+        # The measured states, x + nu, by the general sincos (the same bits where both apply);
+        # without noise on the coordinates, copies of the true states' terms.
+        exact = " and ".join(f"NU{2 * i} == 0.0" for i in coords)
+        copy = ["    for p in range(LANES):"]
+        for t, m in zip(self.trig, terms, strict=True):
+            src, dst = 2 * self.trig_rows[id(t)] * L, 2 * rows[id(m)] * L
+            copy.append(f"        w[sc + {dst} + p] = w[sc + {src} + p]")
+            copy.append(f"        w[sc + {dst + L} + p] = w[sc + {src + L} + p]")
+        return [
+            f"if {exact}:",
+            *copy,
+            "else:",
+            *_trig_loop(terms, rows, "sincos", noise=True),
+        ]
 
 
 def _trig_loop(trig, rows, fn, noise=False) -> list[str]:
