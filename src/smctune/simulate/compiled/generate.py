@@ -482,10 +482,11 @@ class _PairKernel:
             "",
         ]
         if output is not None:
-            trig = []
-            for terms in [self.trig, self.trig_m] if self.mismatch else [self.trig]:
-                used = {t.sin for t in terms} | {t.cos for t in terms}
-                trig += self._trig_lines(terms) if output.reads & used else []
+            # The true terms first: the measured ones may be their copies.
+            trig, need = [], False
+            for terms in [self.trig_m, self.trig] if self.mismatch else [self.trig]:
+                need = need or bool(output.reads & {s for t in terms for s in (t.sin, t.cos)})
+                trig = (self._trig_lines(terms) if need else []) + trig
             out += [
                 '@njit(error_model="numpy")',
                 "def output(w, t, nu, cst, hold):",
