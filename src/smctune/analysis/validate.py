@@ -97,9 +97,9 @@ def validate(
 ) -> Validation:
     """Simulate ``members`` of ``run`` under ``scenarios`` held-out scenarios.
 
-    On the run's engine and backend: its Dask cluster, where it has one, gets
-    the scenarios in chunks (they are drawn per scenario, so the results are
-    the same).
+    On the compiled engine (unless ``overrides`` choose another) and the run's
+    backend: its Dask cluster, where it has one, gets the scenarios in chunks
+    (they are drawn per scenario, so the results are the same).
     """
     if scenarios <= 0:
         raise UserError(f"--scenarios must be > 0 (got {scenarios})")
@@ -107,7 +107,9 @@ def validate(
         raise UserError(f"{run.path}: the run has no feasible Pareto set to validate")
     seed = holdout_seed(run, seed)
     table = run.members(list(members))
-    overrides = (*overrides, f"scenario.count={scenarios}", f"scenario.disturbance.seed={seed}")
+    # The compiled engine whatever the run used (a --set can still choose the reference).
+    overrides = ("execution.engine=compiled", *overrides, f"scenario.count={scenarios}",
+                 f"scenario.disturbance.seed={seed}")  # fmt: skip
     cfg = run.config_override(overrides)
     setup = evaluation.make_setup(cfg)
     X = table[setup.gain_names].to_numpy(dtype=float)
