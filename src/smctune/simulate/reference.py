@@ -72,14 +72,14 @@ class Loop:
         Whether some element's true parameters differ from the nominal
         ``plant.params``, which are the law's model; when False (and no
         noise) the law's f and b are the plant's own, computed once.
+    derived : dict of ndarray (E,), optional
+        The family's derived constants per element (an LQR's K), when the
+        caller computed them already; else computed here.
 
     Attributes set by the time loop: ``nu`` (E, 3n), the measurement noise of
     the current step (None: exact); ``hold``, between the samples of a
     sampled-data law, the (u, u', signals, controller rates) of its last
     sample (None: the law is evaluated).
-    derived : dict of ndarray (E,), optional
-        The family's derived constants per element (an LQR's K), when the
-        caller computed them already; else computed here.
     """
 
     def __init__(
