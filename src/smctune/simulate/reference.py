@@ -151,13 +151,17 @@ class Loop:
         (ft, bt), (f, b) = self._models(x, y)
         u = self.control(xs, f, b, zs, t)
         ua = saturate(u, self.options.saturation)
-        acc = [ft[i] + bt[i] * ua + d[..., i] for i in range(n)]
+        acc = self._accelerations(ft, bt, ua, d)
         true = interleave(x, acc)
         if self.options.measurement == "measured":  # the true x', through the sensors
             seen = true if nu_a is None else interleave(y, [acc[i] + nu_a[:, i] for i in range(n)])
         else:  # the nominal model's, without the disturbance
             seen = interleave(y, [f[i] + b[i] * ua for i in range(n)])
         return x, y, xs, zs, f, b, u, true, seen
+
+    def _accelerations(self, ft, bt, ua, d):
+        """The true plant's accelerations (n entries of (E,)) under the delivered ua and d."""
+        return [ft[i] + bt[i] * ua + d[..., i] for i in range(self.n)]
 
     def start(self, z0, d0) -> None:
         """Fix the law's t = 0 constants (``init``) from the initial states z0 and d(0)."""
@@ -214,8 +218,7 @@ class Loop:
         u, udot, signals, _ = self.hold
         x = z[:, : 2 * n]
         ft, bt = self.plant.f_b_lists(x, self.params)
-        ua = saturate(u, self.options.saturation)
-        true = interleave(x, [ft[i] + bt[i] * ua + d[..., i] for i in range(n)])
+        true = interleave(x, self._accelerations(ft, bt, saturate(u, self.options.saturation), d))
         zdot = np.concatenate([true, np.zeros((z.shape[0], z.shape[1] - 2 * n))], axis=1)
         return zdot, u, np.full(u.shape, np.inf), signals, udot
 
