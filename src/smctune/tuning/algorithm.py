@@ -64,7 +64,12 @@ class Gamultiobj(NSGA2):
         return super().has_next() and not self.stalled
 
 
-def _operators(a: AlgorithmConfig, n_var: int | None, state: SearchState):
+def search_state(a: AlgorithmConfig) -> SearchState:
+    """A fresh gamultiobj state, keeping the spreads that ``a``'s rules read."""
+    return SearchState(keep=max(2, (a.stall_generations or 0) + 1))
+
+
+def operators(a: AlgorithmConfig, n_var: int | None, state: SearchState):
     """Crossover and mutation of ``a.operators``; ``n_var`` None: decided per problem."""
     if a.operators == "matlab":
         return IntermediateCrossover(a.crossover_ratio), AdaptiveFeasibleMutation(state)
@@ -90,8 +95,8 @@ def make_algorithm(a: AlgorithmConfig, sampling: Sampling | None = None, n_var: 
             mutation=PM(eta=PM_ETA),
             eliminate_duplicates=True,
         )
-    state = SearchState(keep=max(2, (a.stall_generations or 0) + 1))
-    crossover, mutation = _operators(a, n_var, state)
+    state = search_state(a)
+    crossover, mutation = operators(a, n_var, state)
     mating = FractionMating(
         selection=RankTournament(),
         crossover=crossover,

@@ -37,11 +37,11 @@ def entrant_columns(pop, positions: np.ndarray, gen: int, space, columns) -> dic
     """The entrants file's columns for the candidates ``pop[positions]`` of generation ``gen``."""
     positions = np.asarray(positions, dtype=np.int64)
     if len(positions):
-        out = generation_columns(pop[positions], gen, space, columns)
+        out = generation_columns(pop.take(positions), gen, space, columns)
     else:  # no entrant: the columns of one candidate, none of its rows
         out = {
             k: v[:0] if v.dtype != object else np.array([], dtype=str)
-            for k, v in generation_columns(pop[:1], gen, space, columns).items()
+            for k, v in generation_columns(pop.take(slice(0, 1)), gen, space, columns).items()
         }
     out["individual"] = positions.astype(np.int32)
     out["rank"] = np.zeros(len(positions), dtype=np.int32)
@@ -53,9 +53,8 @@ def commit(run: RunDir, best: BestFront, pop, gen: int, space, columns) -> int:
     """Merge generation ``gen``'s evaluated candidates ``pop`` into ``best`` and write its
     entrants file (atomically, with its checksum); returns the number of entrants.
     """
-    F, CV = pop.get("F", "CV")
-    feasible = np.flatnonzero(CV[:, 0] <= 0)
-    entered = feasible[best.merge(F[feasible], gen, feasible)]
+    feasible = np.flatnonzero(pop.cv <= 0)
+    entered = feasible[best.merge(pop.F[feasible], gen, feasible)]
     data = parquet_bytes(entrant_columns(pop, entered, gen, space, columns))
     run.write_entrants(gen, data)
     integrity.record(run, gen, data, run.entrants)

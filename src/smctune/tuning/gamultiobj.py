@@ -193,11 +193,26 @@ def population_arrays(pop) -> tuple[np.ndarray, np.ndarray]:
     return F, np.maximum(cv, 0.0)
 
 
-class TrimSurvival(Survival):
-    """gamultiobj's survival: rank, crowding and the per-rank quotas of :func:`trim`.
+def survive(F: np.ndarray, cv: np.ndarray, n_survive: int, pareto_fraction: float, state):
+    """The survival of gamultiobj: of the members F (n, m) with violations cv (n,) (≥ 0).
 
-    Sets the attributes ``rank`` and ``crowding`` of the survivors, and records
+    Returns the indices kept (in population order; all of them when
+    ``n_survive`` ≥ n) with their ranks and crowding distances, and records
     their first front in ``state`` (:meth:`SearchState.observe`).
+    """
+    rank, distance = rank_and_crowding(F, cv)
+    kept = np.arange(len(F))
+    if n_survive < len(F):
+        kept = trim(rank, distance, n_survive, pareto_fraction)
+        F, cv, rank, distance = F[kept], cv[kept], rank[kept], distance[kept]
+    state.observe(F, np.flatnonzero((rank == 0) & (cv <= 0)))
+    return kept, rank, distance
+
+
+class TrimSurvival(Survival):
+    """gamultiobj's survival (:func:`survive`) on pymoo's population objects.
+
+    Sets the attributes ``rank`` and ``crowding`` of the survivors.
     """
 
     def __init__(self, pareto_fraction: float, state: SearchState):
@@ -207,43 +222,53 @@ class TrimSurvival(Survival):
 
     def _do(self, problem, pop, *args, n_survive=None, **kwargs):
         F, cv = population_arrays(pop)
-        rank, distance = rank_and_crowding(F, cv)
-        if n_survive < len(pop):
-            kept = trim(rank, distance, n_survive, self.pareto_fraction)
-            pop, F, cv, rank, distance = pop[kept], F[kept], cv[kept], rank[kept], distance[kept]
+        kept, rank, distance = survive(F, cv, n_survive, self.pareto_fraction, self.state)
+        pop = pop[kept] if len(kept) < len(pop) else pop
         pop.set("rank", rank)
         pop.set("crowding", distance)
-        self.state.observe(F, np.flatnonzero((rank == 0) & (cv <= 0)))
         return pop
 
 
-def tournament_keys(pop) -> tuple[np.ndarray, np.ndarray]:
+def tournament_keys(cv: np.ndarray, rank: np.ndarray, crowding: np.ndarray):
     """Rank (n,) and crowding (n,) for the tournament, from what a generation file restores.
 
-    Feasible members carry their rank and crowding; infeasible ones rank after
-    all of them by violation, with infinite crowding (:mod:`smctune.tuning.ranking`).
+    Feasible members (cv ≤ 0) keep their ``rank`` and ``crowding``; infeasible
+    ones rank after all of them by violation, with infinite crowding
+    (:mod:`smctune.tuning.ranking`), whatever their entries hold.
     """
-    F, cv = population_arrays(pop)
     feasible = cv <= 0
-    rank = np.zeros(len(pop), dtype=np.int64)
-    distance = np.full(len(pop), np.inf)
+    keys = np.zeros(len(cv), dtype=np.int64)
+    distance = np.full(len(cv), np.inf)
     if feasible.any():
-        rank[feasible] = np.asarray(pop[feasible].get("rank"), dtype=np.int64)
-        distance[feasible] = np.asarray(pop[feasible].get("crowding"), dtype=float)
-    top = rank[feasible].max() + 1 if feasible.any() else 0
+        keys[feasible] = np.asarray(rank, dtype=np.int64)[feasible]
+        distance[feasible] = np.asarray(crowding, dtype=float)[feasible]
+    top = keys[feasible].max() + 1 if feasible.any() else 0
     if (~feasible).any():
-        rank[~feasible] = infeasible_ranks(cv[~feasible], top)
-    return rank, distance
+        keys[~feasible] = infeasible_ranks(cv[~feasible], top)
+    return keys, distance
+
+
+def tournament(rank, distance, n_select: int, n_parents: int, random_state) -> np.ndarray:
+    """Winners (n_select, n_parents) of binary tournaments with replacement: the lower
+    rank wins, then the larger crowding distance, then the first drawn.
+    """
+    players = random_state.integers(0, len(rank), size=(n_select * n_parents, 2))
+    a, b = players[:, 0], players[:, 1]
+    b_wins = (rank[b] < rank[a]) | ((rank[b] == rank[a]) & (distance[b] > distance[a]))
+    return np.where(b_wins, b, a).reshape(n_select, n_parents)
+
+
+def _object_keys(pop) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tournament_keys` of a pymoo population (rank and crowding None where unset)."""
+    F, cv = population_arrays(pop)
+    ranks = [-1 if r is None else r for r in pop.get("rank")]
+    crowd = [np.nan if c is None else c for c in pop.get("crowding")]
+    return tournament_keys(cv, np.asarray(ranks), np.asarray(crowd, dtype=float))
 
 
 class RankTournament(Selection):
-    """Binary tournament: two players drawn with replacement; the lower rank wins, then the
-    larger crowding distance, then the first drawn.
-    """
+    """:func:`tournament` on pymoo's population objects."""
 
     def _do(self, problem, pop, n_select, n_parents, random_state=None, **kwargs):
-        rank, distance = tournament_keys(pop)
-        players = random_state.integers(0, len(pop), size=(n_select * n_parents, 2))
-        a, b = players[:, 0], players[:, 1]
-        b_wins = (rank[b] < rank[a]) | ((rank[b] == rank[a]) & (distance[b] > distance[a]))
-        return np.where(b_wins, b, a).reshape(n_select, n_parents)
+        rank, distance = _object_keys(pop)
+        return tournament(rank, distance, n_select, n_parents, random_state)

@@ -18,20 +18,22 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from smctune.archive import checkpoint as ckpt_mod
 from smctune.archive import integrity
-from smctune.archive.frames import attach_results, generation_columns, population_from_frame
+from smctune.archive.frames import generation_columns, members_from_frame, result_rows
+from smctune.archive.members import Members
 from smctune.archive.rundir import RunDir
-from smctune.config import Config
+from smctune.config import AlgorithmConfig, Config
 from smctune.evaluation import Setup
 from smctune.io import parquet_bytes, write_parquet
 from smctune.tuning import entrants
-from smctune.tuning.algorithm import make_algorithm, make_sampling
+from smctune.tuning.algorithm import make_sampling
 from smctune.tuning.front import hypervolume, non_dominated, pareto_frame, reference_point
+from smctune.tuning.object_search import ObjectSearch
 from smctune.tuning.problem import TuningProblem
 from smctune.tuning.progress import describe
+from smctune.tuning.search import ArraySearch
 
 
 @dataclass
@@ -83,25 +85,28 @@ def generation_stats(columns: dict, objectives, hv_ref) -> dict:
     }
 
 
-def start_algorithm(cfg: Config, setup: Setup, problem, run: RunDir, state):
-    """A fresh algorithm, or one restored from checkpoint ``state`` and its generation file."""
+def make_search(a: AlgorithmConfig):
+    """The engine of ``[algorithm]`` ``a``: arrays for gamultiobj, pymoo's objects for nsga2."""
+    return ArraySearch if a.variant == "gamultiobj" else ObjectSearch
+
+
+def start_search(cfg: Config, setup: Setup, problem, run: RunDir, state, engine=None):
+    """A fresh search, or one restored from checkpoint ``state`` and its generation file."""
+    engine = engine or make_search(cfg.algorithm)
     sampling = make_sampling(cfg, setup.plant, setup.controller)
-    algorithm = make_algorithm(cfg.algorithm, sampling, n_var=len(cfg.variable_names))
-    termination = MaximumGenerationTermination(np.iinfo(np.int32).max)
-    algorithm.setup(problem, termination=termination, seed=cfg.algorithm.seed, verbose=False)
-    if state is None:
-        return algorithm
-    frame = pd.read_parquet(run.generation_path(state.generation))
-    algorithm.pop = population_from_frame(
-        frame, setup.space, setup.candidate_columns, list(setup.objectives)
-    )
-    algorithm.is_initialized = True
-    algorithm.n_iter = state.n_iter
-    algorithm.start_time = time.time()
-    algorithm.random_state.bit_generator.state = state.rng_state
-    if state.search_state is not None:
-        algorithm.search_state.restore(state.search_state)
-    return algorithm
+    search = engine(cfg.algorithm, problem, sampling, n_var=len(cfg.variable_names))
+    if state is not None:
+        frame = pd.read_parquet(run.generation_path(state.generation))
+        objectives = list(setup.objectives)
+        pop = members_from_frame(frame, setup.space, setup.candidate_columns, objectives)
+        search.restore(pop, state.n_iter, state.rng_state, state.search_state)
+    return search
+
+
+def evaluate_brood(problem, off: Members, gen: int, columns: list[str]) -> Members:
+    """``off`` with its objectives, constraints and per-candidate record (generation ``gen``)."""
+    out = problem.evaluate(off.X, return_values_of=["F", "G"], return_as_dictionary=True)
+    return off.evaluated(out["F"], out["G"], result_rows(problem.last_results, columns, gen))
 
 
 def run_generations(
@@ -112,12 +117,14 @@ def run_generations(
     progress,
     evaluator=None,
     timings: Timings | None = None,
+    engine=None,
 ) -> dict:
     """Advance the run in ``run`` to generation ``target``, or until the algorithm's stall
     test stops it; returns the last generation's stats, with its number (``generation``)
     and whether the spread stalled (``stalled``).
 
     KeyboardInterrupt passes through, after everything complete is committed.
+    ``engine`` is the search class (default :func:`make_search`'s).
     """
     timings = timings or Timings()
     problem = make_problem(cfg, setup, evaluator)
@@ -126,7 +133,7 @@ def run_generations(
         run.log(f"repair: {note}")
         print(f"tune: {run.path}: {note}", file=sys.stderr)
     integrity.keep_sums(run, state.generation if state else -1)
-    algorithm = start_algorithm(cfg, setup, problem, run, state)
+    search = start_search(cfg, setup, problem, run, state, engine)
     hv_ref = state.hv_ref if state else None
     objectives = list(setup.objectives)
     best = entrants.rebuild(run, min(state.generation, target) if state else -1, objectives)
@@ -134,29 +141,27 @@ def run_generations(
     stats = None
     gen = state.generation + 1 if state else 0
     stalled = False
-    while gen <= target and not (stalled := getattr(algorithm, "stalled", False)):
+    while gen <= target and not (stalled := search.stalled):
         t0 = time.perf_counter()
-        pop = algorithm.ask()
+        off = search.ask()
         t1 = time.perf_counter()
-        algorithm.evaluator.eval(problem, pop)
-        attach_results(pop, problem.last_results, columns, gen)
+        off = evaluate_brood(problem, off, gen, columns)
         t2 = time.perf_counter()
-        algorithm.tell(infills=pop)
+        search.tell(off)
         t3 = time.perf_counter()
-        table = generation_columns(algorithm.pop, gen, setup.space, columns)
+        table = generation_columns(search.pop, gen, setup.space, columns)
         data = parquet_bytes(table)
         run.write_generation(gen, data)
         integrity.record(run, gen, data)
-        entrants.commit(run, best, pop, gen, setup.space, columns)
+        entrants.commit(run, best, off, gen, setup.space, columns)
         if hv_ref is None and table["feasible"].any():
             feas = np.column_stack([table[name][table["feasible"]] for name in objectives])
             hv_ref = reference_point(feas).tolist()
         stats = generation_stats(table, objectives, hv_ref)
         t4 = time.perf_counter()
-        rng_state = algorithm.random_state.bit_generator.state
-        search_state = getattr(algorithm, "search_state", None)
-        search_state = None if search_state is None else search_state.as_dict()
-        ckpt = ckpt_mod.Checkpoint(gen, algorithm.n_iter, rng_state, hv_ref, search_state)
+        rng_state = search.random_state.bit_generator.state
+        saved = None if search.search_state is None else search.search_state.as_dict()
+        ckpt = ckpt_mod.Checkpoint(gen, search.n_iter, rng_state, hv_ref, saved)
         ckpt_mod.save(run, ckpt)
         t5 = time.perf_counter()
         timings.pymoo += (t1 - t0) + (t3 - t2)
