@@ -467,8 +467,14 @@ def table(result: dict) -> str:
             f"(T = {gen['t_final']:g} s, dt = {gen['dt']:g} s): "
             f"{gen['wall_s_per_gen'] * 1e3:.1f} ms per generation"
         )
-        for k in ("simulate", "pymoo", "archive", "checkpoint"):
-            rows.append(f"    {k:<12} {gen[f'{k}_s_per_gen'] * 1e3:8.2f} ms")
+        for k, label in (
+            ("simulate", "simulate"),
+            ("pymoo", "search (ask, tell)"),
+            ("archive", "tables and statistics"),
+            ("waiting", "waiting for the last commit"),
+            ("writes", "commit thread (overlapped)"),
+        ):
+            rows.append(f"    {label:<28} {gen[f'{k}_s_per_gen'] * 1e3:8.2f} ms")
     rob = result["robust"]
     rows.append("")
     rows.append(

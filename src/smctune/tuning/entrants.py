@@ -49,16 +49,21 @@ def entrant_columns(pop, positions: np.ndarray, gen: int, space, columns) -> dic
     return out
 
 
-def commit(run: RunDir, best: BestFront, pop, gen: int, space, columns) -> int:
-    """Merge generation ``gen``'s evaluated candidates ``pop`` into ``best`` and write its
-    entrants file (atomically, with its checksum); returns the number of entrants.
+def enter(best: BestFront, pop, gen: int) -> np.ndarray:
+    """Merge generation ``gen``'s evaluated candidates ``pop`` (Members) into ``best``;
+    returns the positions in ``pop`` of those that entered.
     """
     feasible = np.flatnonzero(pop.cv <= 0)
-    entered = feasible[best.merge(pop.F[feasible], gen, feasible)]
-    data = parquet_bytes(entrant_columns(pop, entered, gen, space, columns))
+    return feasible[best.merge(pop.F[feasible], gen, feasible)]
+
+
+def write(run: RunDir, gen: int, columns: dict) -> None:
+    """Write generation ``gen``'s entrants file (:func:`entrant_columns`) atomically, then
+    its checksum.
+    """
+    data = parquet_bytes(columns)
     run.write_entrants(gen, data)
     integrity.record(run, gen, data, run.entrants)
-    return len(entered)
 
 
 def read_entrants(run: RunDir, upto: int, objectives: list[str]) -> pd.DataFrame:

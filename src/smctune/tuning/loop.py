@@ -29,6 +29,7 @@ from smctune.evaluation import Setup
 from smctune.io import parquet_bytes, write_parquet
 from smctune.tuning import entrants
 from smctune.tuning.algorithm import make_sampling
+from smctune.tuning.commits import BackgroundCommits
 from smctune.tuning.front import hypervolume, non_dominated, pareto_frame, reference_point
 from smctune.tuning.object_search import ObjectSearch
 from smctune.tuning.problem import TuningProblem
@@ -38,21 +39,27 @@ from smctune.tuning.search import ArraySearch
 
 @dataclass
 class Timings:
-    """Wall time (s) spent per activity, summed over generations; ``total`` is the whole
-    of each generation's iteration (the activities, the log, the manifest, the progress).
+    """Wall time (s) spent per activity, summed over generations.
+
+    On the loop's thread: ``simulate``, ``pymoo`` (the search's ask and tell),
+    ``archive`` (the generation's tables and statistics) and ``waiting`` (for
+    the previous generation's commit); ``total`` is the whole of each
+    generation's iteration.  ``writes`` is the commit thread's time (files,
+    checksums, checkpoint, log, manifest), overlapped with the next generation.
     """
 
     simulate: float = 0.0
     pymoo: float = 0.0
     archive: float = 0.0
-    checkpoint: float = 0.0
+    waiting: float = 0.0
+    writes: float = 0.0
     total: float = 0.0
     generations: int = 0
 
     def as_dict(self) -> dict:
         """Per-generation means (s) and the generation count."""
         n = max(self.generations, 1)
-        keys = ("simulate", "pymoo", "archive", "checkpoint", "total")
+        keys = ("simulate", "pymoo", "archive", "waiting", "writes", "total")
         return {"generations": self.generations} | {
             f"{k}_s_per_gen": getattr(self, k) / n for k in keys
         }
@@ -109,6 +116,20 @@ def evaluate_brood(problem, off: Members, gen: int, columns: list[str]) -> Membe
     return off.evaluated(out["F"], out["G"], result_rows(problem.last_results, columns, gen))
 
 
+def commit(run: RunDir, gen: int, table: dict, entered: dict, ckpt, line: str, progress, stats):
+    """Commit generation ``gen``, in the order recovery relies on: its file and checksum,
+    its entrants file and checksum, the checkpoint; then its log line and ``progress``
+    (which records it in the manifest).
+    """
+    data = parquet_bytes(table)
+    run.write_generation(gen, data)
+    integrity.record(run, gen, data)
+    entrants.write(run, gen, entered)
+    ckpt_mod.save(run, ckpt)
+    run.log(line)
+    progress.update(gen, stats)
+
+
 def run_generations(
     cfg: Config,
     setup: Setup,
@@ -141,38 +162,39 @@ def run_generations(
     stats = None
     gen = state.generation + 1 if state else 0
     stalled = False
-    while gen <= target and not (stalled := search.stalled):
-        t0 = time.perf_counter()
-        off = search.ask()
-        t1 = time.perf_counter()
-        off = evaluate_brood(problem, off, gen, columns)
-        t2 = time.perf_counter()
-        search.tell(off)
-        t3 = time.perf_counter()
-        table = generation_columns(search.pop, gen, setup.space, columns)
-        data = parquet_bytes(table)
-        run.write_generation(gen, data)
-        integrity.record(run, gen, data)
-        entrants.commit(run, best, off, gen, setup.space, columns)
-        if hv_ref is None and table["feasible"].any():
-            feas = np.column_stack([table[name][table["feasible"]] for name in objectives])
-            hv_ref = reference_point(feas).tolist()
-        stats = generation_stats(table, objectives, hv_ref)
-        t4 = time.perf_counter()
-        rng_state = search.random_state.bit_generator.state
-        saved = None if search.search_state is None else search.search_state.as_dict()
-        ckpt = ckpt_mod.Checkpoint(gen, search.n_iter, rng_state, hv_ref, saved)
-        ckpt_mod.save(run, ckpt)
-        t5 = time.perf_counter()
-        timings.pymoo += (t1 - t0) + (t3 - t2)
-        timings.simulate += t2 - t1
-        timings.archive += t4 - t3
-        timings.checkpoint += t5 - t4
-        timings.generations += 1
-        run.log(f"gen {gen} {describe(stats, objectives)}")
-        progress.update(gen, stats)
-        timings.total += time.perf_counter() - t0
-        gen += 1
+    with BackgroundCommits() as commits:
+        while gen <= target and not (stalled := search.stalled):
+            t0 = time.perf_counter()
+            off = search.ask()
+            t1 = time.perf_counter()
+            off = evaluate_brood(problem, off, gen, columns)
+            t2 = time.perf_counter()
+            search.tell(off)
+            t3 = time.perf_counter()
+            table = generation_columns(search.pop, gen, setup.space, columns)
+            entered = entrants.entrant_columns(
+                off, entrants.enter(best, off, gen), gen, setup.space, columns
+            )
+            if hv_ref is None and table["feasible"].any():
+                feas = np.column_stack([table[name][table["feasible"]] for name in objectives])
+                hv_ref = reference_point(feas).tolist()
+            stats = generation_stats(table, objectives, hv_ref)
+            rng_state = search.random_state.bit_generator.state
+            saved = None if search.search_state is None else search.search_state.as_dict()
+            ckpt = ckpt_mod.Checkpoint(gen, search.n_iter, rng_state, hv_ref, saved)
+            line = f"gen {gen} {describe(stats, objectives)}"
+            t4 = time.perf_counter()
+            commits.submit(commit, run, gen, table, entered, ckpt, line, progress, stats)
+            t5 = time.perf_counter()
+            timings.pymoo += (t1 - t0) + (t3 - t2)
+            timings.simulate += t2 - t1
+            timings.archive += t4 - t3
+            timings.waiting += t5 - t4
+            timings.generations += 1
+            timings.total += time.perf_counter() - t0
+            gen += 1
+        commits.wait()
+    timings.writes += commits.busy_s
     last = min(gen - 1, target)
     if stalled:
         run.log(f"stopped: the spread stalled at generation {last}")
