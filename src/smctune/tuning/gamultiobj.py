@@ -78,13 +78,14 @@ def trim(rank: np.ndarray, distance: np.ndarray, n_parents: int, pareto_fraction
     ``rank`` (n,) and crowding ``distance`` (n,) are those of the extended
     population; ties keep the earlier member.
     """
-    levels, inverse = np.unique(rank, return_inverse=True)
-    quotas = rank_quotas(np.bincount(inverse), n_parents, pareto_fraction)
+    _, inverse = np.unique(rank, return_inverse=True)
+    counts = np.bincount(inverse)
+    quotas = rank_quotas(counts, n_parents, pareto_fraction)
+    order = np.lexsort((-distance, inverse))  # by rank, then least crowded; ties by index
+    level = inverse[order]
+    place = np.arange(len(rank)) - (np.cumsum(counts) - counts)[level]  # within its rank
     keep = np.zeros(len(rank), dtype=bool)
-    for level, quota in enumerate(quotas):
-        members = np.flatnonzero(inverse == level)
-        order = np.argsort(-distance[members], kind="stable")
-        keep[members[order[:quota]]] = True
+    keep[order[place < quotas[level]]] = True
     kept = np.flatnonzero(keep)
     if len(kept) > n_parents:  # the top-up overshoots: cut the worst rank, least crowded
         order = np.lexsort((-distance[kept], rank[kept]))
