@@ -39,20 +39,27 @@ def kernel_key(plant: Plant, controller: Controller, mismatch: bool = False) -> 
     return digest([*parts, f"mismatch={mismatch}"])
 
 
+_KERNELS: dict[tuple, object] = {}  # this process's kernels, by what kernel_key reads
+
+
 def kernel_for(plant: Plant, controller: Controller, mismatch: bool = False):
     """The generated kernel module of the pair (generated and compiled on first use).
 
     ``mismatch``: the variant whose law uses the nominal model while the true
     plant differs (a second evaluation of M, h and e per stage); compiled only
-    for runs that perturb the plant.
+    for runs that perturb the plant.  Looked up once per process and pair:
+    the key reads every source file it covers, a few ms a generation.
     """
     from smctune.simulate.compiled.generate import kernel_source  # sympy: only on a miss
 
-    return load_generated(
-        f"kernel_{plant.name}_{controller.name}{'_mismatch' if mismatch else ''}",
-        kernel_key(plant, controller, mismatch),
-        lambda: kernel_source(plant, controller, mismatch=mismatch),
-    )
+    pair = (type(plant), type(controller), repr(controller.options()), plant.n, mismatch)
+    if pair not in _KERNELS:
+        _KERNELS[pair] = load_generated(
+            f"kernel_{plant.name}_{controller.name}{'_mismatch' if mismatch else ''}",
+            kernel_key(plant, controller, mismatch),
+            lambda: kernel_source(plant, controller, mismatch=mismatch),
+        )
+    return _KERNELS[pair]
 
 
 def plan_units(P: int, S: int):
