@@ -428,8 +428,8 @@ def run_bench(
     G = paper.algorithm.generations
     result["projection"] = {
         "generations": G,
-        "wall_s_converged": converged["start_s"] + converged["wall_s_per_gen"] * (G + 1),
-        "wall_s_from_first": first["start_s"] + first["wall_s_per_gen"] * (G + 1),
+        "wall_s_converged": converged["start_s"] + converged["wall_s_per_gen"] * G,
+        "wall_s_from_first": first["start_s"] + first["wall_s_per_gen"] * G,
         "basis": "converged: a search sample seeded with a converged population (every member "
         "survives the horizon, as from generation 13 on in the paper's run); from_first: the "
         "first generations of the paper's search (mostly failing, cheap candidates: optimistic)",

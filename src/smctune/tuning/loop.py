@@ -39,7 +39,8 @@ from smctune.tuning.search import ArraySearch
 
 @dataclass
 class Timings:
-    """Wall time (s) spent per activity, summed over generations.
+    """Wall time (s) spent per activity, summed over the bred generations (1 and on: the
+    initial population, sampled and evaluated once, is part of a run's start).
 
     On the loop's thread: ``simulate``, ``pymoo`` (the search's ask and tell),
     ``archive`` (the generation's tables and statistics) and ``waiting`` (for
@@ -186,12 +187,13 @@ def run_generations(
             t4 = time.perf_counter()
             commits.submit(commit, run, gen, table, entered, ckpt, line, progress, stats)
             t5 = time.perf_counter()
-            timings.pymoo += (t1 - t0) + (t3 - t2)
-            timings.simulate += t2 - t1
-            timings.archive += t4 - t3
-            timings.waiting += t5 - t4
-            timings.generations += 1
-            timings.total += time.perf_counter() - t0
+            if gen > 0:
+                timings.pymoo += (t1 - t0) + (t3 - t2)
+                timings.simulate += t2 - t1
+                timings.archive += t4 - t3
+                timings.waiting += t5 - t4
+                timings.generations += 1
+                timings.total += time.perf_counter() - t0
             gen += 1
         commits.wait()
     timings.writes += commits.busy_s
