@@ -19,6 +19,7 @@ from smctune.tuning.object_search import ObjectSearch
 from smctune.tuning.progress import Progress
 from smctune.tuning.run import tune
 from smctune.tuning.search import ArraySearch
+from smctune.tuning.search_nsga2 import Nsga2ArraySearch
 
 LINEARISED = 'algorithm.sampling="linearised"'  # stabilising designs among uniform draws
 CASES = {
@@ -30,6 +31,8 @@ CASES = {
     "all-mutation": (["algorithm.crossover_fraction=0.0", "algorithm.pareto_fraction=0.2",
                       LINEARISED], (5,)),
     "stall": (["algorithm.stall_generations=2", "algorithm.function_tolerance=0.5"], (6,)),
+    "nsga2": (['algorithm.variant="nsga2"'], (1, 2)),
+    "nsga2-linearised": (['algorithm.variant="nsga2"', LINEARISED], (3,)),
 }  # fmt: skip
 PARAMS = [(name, seed) for name, (_, seeds) in CASES.items() for seed in seeds]
 
@@ -46,7 +49,7 @@ def test_array_engine_writes_the_archive_of_pymoo_objects(tmp_path, monkeypatch,
     overrides, _ = CASES[case]
     path = write_tiny(tmp_path, generations=7, engine="compiled")
     cfg = config_mod.load(path, [*overrides, f"algorithm.seed={seed}"])
-    assert loop.make_search(cfg.algorithm) is ArraySearch
+    assert loop.make_search(cfg.algorithm) in (ArraySearch, Nsga2ArraySearch)
     quiet = Progress(quiet=True)
     tune(cfg, run_id="arrays", progress=quiet)
     monkeypatch.setattr(loop, "make_search", lambda a: ObjectSearch)

@@ -5,9 +5,14 @@ G + 1 populations and writes gen_000000 .. gen_G.  A generation is committed
 when its file and its entrants file (what it added to the run's best front,
 :mod:`smctune.tuning.entrants`) are on disk; the checkpoint follows them.
 The generation file is the population the next generation is bred from, so a
-resume rebuilds the algorithm from the newest verified generation file plus
+resume rebuilds the search from the newest verified generation file plus
 the checkpointed random state, and the best front from the entrants files up
 to it; any later files are rewritten byte-identically.
+
+The search is :func:`make_search`'s engine (:mod:`smctune.tuning.search`).
+Each generation's commit runs on a background thread
+(:mod:`smctune.tuning.commits`) while the next generation is bred and
+simulated: same files, same order, one commit at a time.
 """
 
 from __future__ import annotations
@@ -31,10 +36,10 @@ from smctune.tuning import entrants
 from smctune.tuning.algorithm import make_sampling
 from smctune.tuning.commits import BackgroundCommits
 from smctune.tuning.front import hypervolume, non_dominated, pareto_frame, reference_point
-from smctune.tuning.object_search import ObjectSearch
 from smctune.tuning.problem import TuningProblem
 from smctune.tuning.progress import describe
 from smctune.tuning.search import ArraySearch
+from smctune.tuning.search_nsga2 import Nsga2ArraySearch
 
 
 @dataclass
@@ -94,13 +99,15 @@ def generation_stats(columns: dict, objectives, hv_ref) -> dict:
 
 
 def make_search(a: AlgorithmConfig):
-    """The engine of ``[algorithm]`` ``a``: arrays for gamultiobj, pymoo's objects for nsga2."""
-    return ArraySearch if a.variant == "gamultiobj" else ObjectSearch
+    """The search class of ``[algorithm]`` ``a``, on arrays
+    (:class:`smctune.tuning.object_search.ObjectSearch` is its reference on pymoo's objects).
+    """
+    return ArraySearch if a.variant == "gamultiobj" else Nsga2ArraySearch
 
 
-def start_search(cfg: Config, setup: Setup, problem, run: RunDir, state, engine=None):
+def start_search(cfg: Config, setup: Setup, problem, run: RunDir, state):
     """A fresh search, or one restored from checkpoint ``state`` and its generation file."""
-    engine = engine or make_search(cfg.algorithm)
+    engine = make_search(cfg.algorithm)
     sampling = make_sampling(cfg, setup.plant, setup.controller)
     search = engine(cfg.algorithm, problem, sampling, n_var=len(cfg.variable_names))
     if state is not None:
@@ -139,14 +146,12 @@ def run_generations(
     progress,
     evaluator=None,
     timings: Timings | None = None,
-    engine=None,
 ) -> dict:
     """Advance the run in ``run`` to generation ``target``, or until the algorithm's stall
     test stops it; returns the last generation's stats, with its number (``generation``)
     and whether the spread stalled (``stalled``).
 
     KeyboardInterrupt passes through, after everything complete is committed.
-    ``engine`` is the search class (default :func:`make_search`'s).
     """
     timings = timings or Timings()
     problem = make_problem(cfg, setup, evaluator)
@@ -155,7 +160,7 @@ def run_generations(
         run.log(f"repair: {note}")
         print(f"tune: {run.path}: {note}", file=sys.stderr)
     integrity.keep_sums(run, state.generation if state else -1)
-    search = start_search(cfg, setup, problem, run, state, engine)
+    search = start_search(cfg, setup, problem, run, state)
     hv_ref = state.hv_ref if state else None
     objectives = list(setup.objectives)
     best = entrants.rebuild(run, min(state.generation, target) if state else -1, objectives)
