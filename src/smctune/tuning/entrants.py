@@ -67,6 +67,19 @@ def write(run: RunDir, gen: int, columns: dict) -> None:
     integrity.record(run, gen, data, run.entrants)
 
 
+def _read_files(run: RunDir, gens, columns: list[str] | None = None) -> pd.DataFrame:
+    """The entrants files of generations ``gens``, concatenated in that order: one read for
+    them all (at the end of the paper run, thousands of files: one at a time took 13 s).
+    """
+    paths = [run.entrants_path(int(g)) for g in gens]
+    for path in paths:
+        if not path.exists():
+            raise FileNotFoundError(path)
+    # no partitioning: a folder named key=value (a study's runs) is not a column
+    table = pq.read_table([str(p) for p in paths], columns=columns, partitioning=None)
+    return table.to_pandas()
+
+
 def read_entrants(run: RunDir, upto: int, objectives: list[str]) -> pd.DataFrame:
     """Key and objective columns of the entrants of generations 0..``upto``, in key order.
 
@@ -76,11 +89,8 @@ def read_entrants(run: RunDir, upto: int, objectives: list[str]) -> pd.DataFrame
     cols = [*KEY, *objectives]
     if upto < 0:
         return pd.DataFrame({c: np.zeros(0) for c in cols})
-    paths = [run.entrants_path(g) for g in range(upto + 1)]
-    for path in paths:
-        if not path.exists():
-            raise FileNotFoundError(path)
-    return pq.read_table([str(p) for p in paths], columns=cols).to_pandas()  # one call: fast
+    frame = _read_files(run, range(upto + 1), cols)
+    return frame.sort_values(list(KEY), kind="stable", ignore_index=True)  # whatever the reader's order
 
 
 def fold(entrants: pd.DataFrame, best: BestFront, objectives: list[str], upto: int):
@@ -107,15 +117,11 @@ def rebuild(run: RunDir, upto: int, objectives: list[str]) -> BestFront:
 
 
 def members(run: RunDir, best: BestFront) -> pd.DataFrame:
-    """Every column of the members of ``best``, read from the entrants files, in key order.
-
-    The files that hold members are read in one call (thousands of them at the end of a
-    long run: one at a time, that took 13 s of the paper run's 21 min).
-    """
+    """Every column of the members of ``best``, read from the entrants files, in key order."""
     gens = np.unique(best.born)
     if not len(gens):  # no feasible candidate yet: the columns of an entrants file, no rows
         return pd.read_parquet(run.entrants_path(0))
-    frame = pq.read_table([str(run.entrants_path(int(g))) for g in gens]).to_pandas()
+    frame = _read_files(run, gens)
     born, index = frame["born"].to_numpy(np.int64), frame["individual"].to_numpy(np.int64)
     keep = np.isin((born << 32) + index, (best.born << 32) + best.index)  # (born, index) pairs
     order = np.lexsort((index[keep], born[keep]))
