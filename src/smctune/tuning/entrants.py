@@ -90,7 +90,7 @@ def read_entrants(run: RunDir, upto: int, objectives: list[str]) -> pd.DataFrame
     if upto < 0:
         return pd.DataFrame({c: np.zeros(0) for c in cols})
     frame = _read_files(run, range(upto + 1), cols)
-    return frame.sort_values(list(KEY), kind="stable", ignore_index=True)  # whatever the reader's order
+    return frame.sort_values(list(KEY), kind="stable", ignore_index=True)  # any reader order
 
 
 def fold(entrants: pd.DataFrame, best: BestFront, objectives: list[str], upto: int):
