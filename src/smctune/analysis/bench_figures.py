@@ -21,7 +21,7 @@ def scaling_figure(result: dict) -> Figure:
     rest = [t - s for t, s in zip(total, sim, strict=True)]
     ax.loglog(P, total, "o-", color="black", label="whole generation")
     ax.loglog(P, sim, "s--", color="tab:blue", label="simulation (kernel)")
-    ax.loglog(P, rest, "^:", color="tab:orange", label="the rest (search, archive)")
+    ax.loglog(P, rest, "^:", color="tab:orange", label="the rest (search, tables)")
     ax.set_xticks(P, [str(p) for p in P])
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))  # labels within a decade too
@@ -31,7 +31,7 @@ def scaling_figure(result: dict) -> Figure:
     ax.set_ylabel("wall time per generation (ms)")
     ax.set_title(f"against P ({result['cores']} threads)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(loc="upper left")
     threads = [r["threads"] for r in by_t]
     ms = [r["wall_s_per_gen"] * 1e3 for r in by_t]
     bx.plot(threads, ms, "o-", color="black", label="measured")
