@@ -1,10 +1,11 @@
 """The search on pymoo's objects: :func:`smctune.tuning.make_algorithm`'s algorithm behind
 the generation loop's interface (:mod:`smctune.tuning.search`).
 
-This is the reference the array engine is checked against, bit for bit, and
-the engine of ``algorithm.variant = "nsga2"`` (pymoo's textbook NSGA-II,
-which keeps its own objects).  pymoo computes each individual's violation
-itself (``CV``), so a comparison also checks :func:`smctune.archive.members.violation`.
+This is the reference the array engines (:mod:`smctune.tuning.search`,
+:mod:`smctune.tuning.search_nsga2`) are checked against, bit for bit
+(tests/test_search_engines.py); ``tune`` does not use it.  pymoo computes each
+individual's violation itself (``CV``), so a comparison also checks
+:func:`smctune.archive.members.violation`.
 """
 
 from __future__ import annotations
