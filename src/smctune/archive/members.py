@@ -72,6 +72,8 @@ def violation(G: np.ndarray) -> np.ndarray:
     G = np.asarray(G, dtype=float)
     if G.shape[1] == 0:
         return np.zeros(len(G))
+    # pymoo's formula to the letter (its tolerance 0 subtracted, its equality part 0 added),
+    # so that signed zeros and infinities come out alike
     return np.maximum(0.0, G - 0.0).sum(axis=1) + 0.0
 
 
