@@ -11,9 +11,10 @@ candidates that generation evaluated (its offspring; at generation 0 the
 initial population), ``rank`` 0 and ``crowding`` NaN (it belongs to no
 population).
 
-Folding the entrants of generations 0..g rebuilds the best front after
-generation g exactly (:func:`rebuild`), so a resumed run carries on from the
-same set as an uninterrupted one.  ``pareto_all.parquet`` is the front's
+Folding the entrants of generations 0..g (:func:`fold`), or filtering them
+all at once (:func:`rebuild`), gives the best front after generation g
+exactly, so a resumed run carries on from the same set as an uninterrupted
+one.  ``pareto_all.parquet`` is the front's
 members read back from these files (:func:`pareto_all`): both runs write it
 from the same bytes.
 """
@@ -28,7 +29,7 @@ from smctune.archive import integrity
 from smctune.archive.frames import generation_columns
 from smctune.archive.rundir import RunDir
 from smctune.io import parquet_bytes
-from smctune.tuning.best_front import BestFront
+from smctune.tuning.best_front import BestFront, canonical_front
 from smctune.tuning.front import pareto_frame
 
 KEY = ("born", "individual")
@@ -109,10 +110,19 @@ def fold(entrants: pd.DataFrame, best: BestFront, objectives: list[str], upto: i
 
 
 def rebuild(run: RunDir, upto: int, objectives: list[str]) -> BestFront:
-    """The best front after generation ``upto`` (-1: empty), from the entrants files."""
+    """The best front after generation ``upto`` (-1: empty), from the entrants files.
+
+    One filter over every entrant in key order gives the same set as merging them
+    generation by generation (:mod:`smctune.tuning.best_front`), in one step instead of
+    thousands.
+    """
     best = BestFront(len(objectives))
-    for _ in fold(read_entrants(run, upto, objectives), best, objectives, upto):
-        pass
+    rows = read_entrants(run, upto, objectives)
+    F = rows[objectives].to_numpy(float)
+    front = canonical_front(F)
+    best.F = F[front]
+    best.born = rows["born"].to_numpy(np.int64)[front]
+    best.index = rows["individual"].to_numpy(np.int64)[front]
     return best
 
 
