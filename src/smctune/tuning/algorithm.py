@@ -56,8 +56,6 @@ class Gamultiobj(NSGA2):
     @property
     def stalled(self) -> bool:
         """Whether the spread has stalled (never, without ``stall_generations``)."""
-        if self.stall_generations is None:
-            return False
         return self.search_state.stalled(self.stall_generations, self.function_tolerance)
 
     def has_next(self) -> bool:

@@ -157,10 +157,13 @@ class SearchState:
         else:
             self.step = max(STEP_MIN, self.step / 4)
 
-    def stalled(self, generations: int, tolerance: float) -> bool:
+    def stalled(self, generations: int | None, tolerance: float) -> bool:
         """The spread's weighted mean relative change over ``generations`` is below
-        ``tolerance`` and the last spread does not exceed their mean.
+        ``tolerance`` and the last spread does not exceed their mean (never, with
+        ``generations`` None: no stall test).
         """
+        if generations is None:
+            return False
         window = np.asarray(self.spreads[-(generations + 1) :], dtype=float)
         if len(window) < generations + 1 or not np.isfinite(window).all():
             return False

@@ -91,8 +91,6 @@ class ArraySearch:
     def stalled(self) -> bool:
         """Whether the spread has stalled (never, without ``stall_generations``)."""
         a = self.config
-        if a.stall_generations is None:
-            return False
         return self.search_state.stalled(a.stall_generations, a.function_tolerance)
 
     def ask(self) -> Members:
