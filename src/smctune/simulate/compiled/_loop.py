@@ -162,10 +162,10 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, us
             old = w[met + i * L + p]
             new = trapezoid(old, hdt, t, t1, e_old, e_new)
             w[met + i * L + p] = new if w[alive + p] > 0.0 else old
-    for j in range(nz):
-        for p in range(L):
-            i = j * L + p
-            w[za + i] = w[zs + i] if w[alive + p] > 0.0 else w[za + i]
+    for p in range(L):  # lanes outside, rows inside: LLVM makes this masked vector stores
+        if w[alive + p] > 0.0:
+            for j in range(nz):
+                w[za + j * L + p] = w[zs + j * L + p]
     return n_alive
 
 
