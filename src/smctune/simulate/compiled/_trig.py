@@ -108,9 +108,16 @@ def sincos_small(x):
 
 
 @njit(inline="always")
-def all_small(w, r):
-    """True when row w[r:r + LANES] is all within +-SMALL (no NaN)."""
-    count = 0
-    for p in range(LANES):
-        count += 1 if abs(w[r + p]) <= SMALL else 0
-    return count == LANES
+def all_small(w, rows, lanes):
+    """True when rows w[r:r + LANES], r in ``rows``, are all within +-SMALL (no NaN).
+
+    ``lanes`` is LANES passed as a value the compiler cannot fold (the work
+    row's size over its row count): with a constant bound LLVM unrolls this
+    short loop into scalar compares, a few percent of a stage; with a bound
+    it cannot see, the loop is vectorised.
+    """
+    bad = 0
+    for p in range(lanes):
+        for r in rows:
+            bad |= 0 if abs(w[r + p]) <= SMALL else 1
+    return bad == 0

@@ -55,7 +55,7 @@ from smctune.simulate.compiled._lanes import (
     free_symbols,
     program_pairs,
 )
-from smctune.simulate.compiled._layout import LANES, make_layout
+from smctune.simulate.compiled._layout import LANES, TOTAL, make_layout
 from smctune.simulate.compiled._solve import SOLVERS
 
 _K = KernelPrinter()
@@ -418,6 +418,7 @@ class _PairKernel:
             n, len(self.states), self.u_row, len(lane_list), n_scratch, len(self.law.signals)
         )
         self.trig_rows = {id(t): r for r, t in enumerate(trig)}
+        self.total_rows = layout[TOTAL]
 
         text = HEADER.format(
             plant=self.plant.name,
@@ -506,9 +507,11 @@ class _PairKernel:
         L = LANES
         rows = {id(t): self.trig_rows[id(t)] for t in terms}
         if terms is self.trig:
-            test = " and ".join(f"all_small(w, zs + {2 * i * L})" for i in coords)
+            offsets = "".join(f"zs + {2 * i * L}, " for i in coords)
             return [
-                f"if {test}:  # the polynomials alone, bit for bit the same",
+                # The bound: LANES as a value the compiler cannot fold (see all_small).
+                f"if all_small(w, ({offsets}), w.shape[0] // {self.total_rows}):",
+                "    # the polynomials alone, bit for bit the same",
                 *_trig_loop(terms, rows, "sincos_small"),
                 "else:",
                 *_trig_loop(terms, rows, "sincos"),
