@@ -17,7 +17,6 @@ import math
 from numba import njit
 
 from smctune.simulate.compiled._fma import fma
-from smctune.simulate.compiled._layout import LANES
 
 _TWO_OVER_PI = 6.36619772367581382433e-01
 _PIO2_1 = 1.57079632673412561417e00  # first 33 bits of pi/2
