@@ -258,8 +258,10 @@ def step_unit(
         if held and k % period == 0:  # a sample: one first stage, nothing integrated
             _advance_held(lay, w, k, period * dt)
             _copy_rows(w, zs, za, lay[NZ])
+            # hold: False, as a value (not held) rather than a constant, so that this call
+            # shares the first stage's compiled rhs instead of compiling one of its own.
             rhs(w, True, 1.0, 0.0, False, t, D[s, 2 * k], nu, cst_s, measured, tol, usat, rlim,
-                False)  # fmt: skip
+                not held)  # fmt: skip
             if lay[U_ROW] >= lay[N_RATES]:  # a computed u: held from t on
                 _copy_rows(w, za + lay[U_ROW] * L, lay[UH] * L, 1)
         # RK4 with the reference's stage times and operation order.
