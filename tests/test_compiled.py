@@ -291,6 +291,29 @@ def test_small_angle_sincos_is_bit_identical_to_the_full_one():
     np.testing.assert_array_equal(c2.view(np.int64), c.view(np.int64))
 
 
+def test_the_small_angle_test_reads_every_lane_of_every_row():
+    from numba import njit
+
+    from smctune.simulate.compiled._layout import LANES
+    from smctune.simulate.compiled._trig import SMALL, all_small
+
+    @njit
+    def test(w, lanes):
+        return all_small(w, (0, 2 * LANES), lanes)
+
+    w = np.full(3 * LANES, 0.5)
+    w[LANES : 2 * LANES] = 9.0  # the row between the two angles is not read
+    assert test(w, LANES)
+    for where in (0, LANES - 1, 2 * LANES, 3 * LANES - 1):  # first and last lane of each row
+        for bad in (np.nextafter(SMALL, 1.0), -1.0, np.nan, np.inf):
+            v = w.copy()
+            v[where] = bad
+            assert not test(v, LANES), (where, bad)
+    v = w.copy()
+    v[[0, 2 * LANES]] = [SMALL, -SMALL]  # the range is closed
+    assert test(v, LANES)
+
+
 # -- compaction, threads, slices ---------------------------------------------------------
 @pytest.mark.parametrize("name", ["dipc", "furuta"])
 def test_compaction_mid_run_changes_nothing(name):
