@@ -91,6 +91,19 @@ class BestFront:
         self.born = np.zeros(0, dtype=np.int64)
         self.index = np.zeros(0, dtype=np.int64)
 
+    @classmethod
+    def of(cls, F: np.ndarray, born: np.ndarray, index: np.ndarray) -> BestFront:
+        """The set that merging candidates F (n, m), given in key order (``born``,
+        ``index``: (n,) each), would leave: by one filter, their :func:`canonical_front`.
+        """
+        F = np.asarray(F, dtype=float)
+        best = cls(F.shape[1])
+        front = canonical_front(F)
+        best.F = F[front]
+        best.born = np.asarray(born, dtype=np.int64)[front]
+        best.index = np.asarray(index, dtype=np.int64)[front]
+        return best
+
     def __len__(self) -> int:
         return len(self.F)
 

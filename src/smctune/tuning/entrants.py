@@ -29,7 +29,7 @@ from smctune.archive import integrity
 from smctune.archive.frames import generation_columns
 from smctune.archive.rundir import RunDir
 from smctune.io import parquet_bytes
-from smctune.tuning.best_front import BestFront, canonical_front
+from smctune.tuning.best_front import BestFront
 from smctune.tuning.front import pareto_frame
 
 KEY = ("born", "individual")
@@ -116,14 +116,9 @@ def rebuild(run: RunDir, upto: int, objectives: list[str]) -> BestFront:
     generation by generation (:mod:`smctune.tuning.best_front`), in one step instead of
     thousands.
     """
-    best = BestFront(len(objectives))
     rows = read_entrants(run, upto, objectives)
-    F = rows[objectives].to_numpy(float)
-    front = canonical_front(F)
-    best.F = F[front]
-    best.born = rows["born"].to_numpy(np.int64)[front]
-    best.index = rows["individual"].to_numpy(np.int64)[front]
-    return best
+    F = rows[objectives].to_numpy(float).reshape(-1, len(objectives))
+    return BestFront.of(F, rows["born"].to_numpy(), rows["individual"].to_numpy())
 
 
 def members(run: RunDir, best: BestFront) -> pd.DataFrame:
