@@ -2,9 +2,11 @@
 
 Lanes are ordered scenario-major, so a work unit, a block of lanes of one
 scenario, sees one set of plant constants and one disturbance signal as
-scalars.  Units are split into one contiguous group per thread; each group
-runs in its own call of the kernel, which releases the GIL, so the groups run
-in parallel on Python threads.  A lane's result does not depend on its group.
+scalars.  Each call of the kernel releases the GIL, so calls run in parallel
+on Python threads: side by side over spans of REBALANCE steps, they take the
+units one at a time, and the survivors are compacted between spans, so that
+the threads stay even as lanes fail.  A lane's result does not depend on its
+unit, span or thread.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from smctune.plants import Plant
 from smctune.plants.linear import linearise
 from smctune.scenarios import Scenarios, stack_params
 from smctune.simulate.compiled._layout import LANES, N_METRICS_EXTRA, NZ, U_ROW
+from smctune.simulate.compiled._loop import EPOCH, new_state
 from smctune.simulate.reference import Loop, has_mismatch
 from smctune.simulate.types import ControllerOptions, Limits, SimResult
 
@@ -73,6 +76,38 @@ def plan_units(P: int, S: int):
     lo = np.arange(0, P, LANES, dtype=np.int64)
     m = np.minimum(LANES, P - lo)
     return np.repeat(np.arange(S, dtype=np.int64), lo.size), np.tile(lo, S), np.tile(m, S)
+
+
+# Steps between merges: after each span the units' survivors are pooled and packed afresh.
+REBALANCE = 16 * EPOCH
+
+
+def _run_spans(kernel, run, pool, state, out, U, threads, n_steps, compact) -> int:
+    """Run the units over the horizon; returns the number of compactions.
+
+    On one thread or without compaction, one call runs every unit over the
+    horizon (compacting between its epochs).  Otherwise the horizon goes in
+    spans of REBALANCE steps: in each, ``threads`` calls side by side take the
+    units one at a time from a shared counter, so that they finish together
+    even where the cores run at different speeds (this machine's two do) or
+    units fail at different times; between spans the survivors are compacted
+    (``kernel.merge``).  A call holds the GIL only to start and to return.
+    """
+    none = np.zeros(0, dtype=np.int64)
+    if not compact or threads == 1:
+        return run(U, 0, n_steps, none)[1]
+    compactions, k0 = 0, 0
+    while k0 < n_steps and U > 0:
+        k1 = min(n_steps, k0 + REBALANCE)
+        take = np.zeros(1, dtype=np.int64)
+        helpers = [pool.submit(run, U, k0, k1, take) for _ in range(min(threads, U) - 1)]
+        compactions += run(U, k0, k1, take)[1] + sum(h.result()[1] for h in helpers)
+        k0 = k1
+        if k0 < n_steps:
+            live = kernel.merge(*state, U, *out)
+            compactions += 1 if live < U else 0
+            U = live
+    return compactions
 
 
 def _columns(values, shape) -> np.ndarray:
@@ -187,29 +222,27 @@ def simulate(
     n_sig = len(kernel.SIGNALS)
     traj = np.full((S, P, N + 1, nz + n_sig) if record else (0, 0, 0, 0), np.nan)
     compact = bool(compact) and not record  # recording follows each lane in place
-    unit_s, unit_lo, unit_m = plan_units(P, S)
-    threads = max(1, min(threads or os.cpu_count() or 1, unit_s.size))
-    edges = np.linspace(0, unit_s.size, threads + 1).round().astype(int)
-
-    def run(a, b):
-        return kernel.run(
-            unit_s[a:b], unit_lo[a:b], unit_m[a:b], x0, cst, D, NU, lanes, float(dt), int(N),
-            law, lim_angle, lim_rail, float(limits.diverge_limit), float(limits.settle_band),
-            settle_after, last_out0, compact, bool(record), traj, z_out, met, code, t_fail,
-        )  # fmt: skip
-
     law = (
         options.measurement == "measured", float(options.singular_tol),
         float(options.saturation), float(options.rate_limit), int(options.period_steps),
     )  # fmt: skip
-    spans = [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
-    if len(spans) == 1:
-        compactions = run(*spans[0])
-    else:
-        with ThreadPoolExecutor(len(spans)) as pool:
-            compactions = sum(pool.map(lambda ab: run(*ab), spans))
+    units = plan_units(P, S)
+    threads = max(1, min(threads or os.cpu_count() or 1, units[0].size))
+    state = new_state(lay, units[0].size, compact)
+    out = (z_out, met, code, t_fail)
+
+    def run(U, k0, k1, take):
+        return kernel.run(
+            *units, *state, U, k0, k1, take, x0, cst, D, NU, lanes, float(dt), int(N), law,
+            lim_angle, lim_rail, float(limits.diverge_limit), float(limits.settle_band),
+            settle_after, last_out0, compact, bool(record), traj, *out,
+        )  # fmt: skip
+
+    with ThreadPoolExecutor(threads - 1 or 1) as pool:  # helpers: this thread works too
+        compactions = _run_spans(kernel, run, pool, state, out, units[0].size, threads, N,
+                                 compact)  # fmt: skip
     if stats is not None:
-        stats.update(units=int(unit_s.size), compactions=int(compactions))
+        stats.update(units=int(units[0].size), compactions=int(compactions))
 
     code = code.T.copy()
     m = [met[:, r].T for r in range(n + N_METRICS_EXTRA)]

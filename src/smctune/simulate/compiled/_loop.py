@@ -7,15 +7,18 @@ LANES lanes of one scenario whose state lives in one row of a 2-D work array
 fails is frozen (its state and metrics stop changing, selected rather than
 multiplied by a mask, so nothing becomes NaN).
 
-A call integrates a group of consecutive units over the horizon in epochs:
-every unit of the group runs the same steps [k0, k1).  Between epochs, if
-the surviving lanes of a scenario fit in fewer units, they are compacted:
-failed lanes are written out and the survivors are packed, in their order,
-into as few units as possible (the rest of a unit is padding, never alive and
-never stored), so that failed lanes stop costing compute.  Lanes never
-interact and a lane computes the same operations whatever lane or unit it
-sits in, so results depend neither on blocking, compaction nor on how the
-units are split between threads.
+A call integrates a group of consecutive units over a span of steps, in
+epochs: every unit of the group runs the same steps [k0, k1).  Between
+epochs, if the surviving lanes of a scenario fit in fewer units, they are
+compacted: failed lanes are written out and the survivors are packed, in
+their order, into as few units as possible (the rest of a unit is padding,
+never alive and never stored), so that failed lanes stop costing compute.
+Threads run groups side by side over one span, and the caller merges their
+units between spans (:func:`merge_units`) and deals them out again, so that
+the threads stay even as lanes fail.  Lanes never interact and a lane
+computes the same operations whatever lane or unit it sits in, so results
+depend neither on blocking, compaction, spans nor on how the units are split
+between threads.
 
 Every function takes the kernel's layout tuple ``lay``
 (:func:`~smctune.simulate.compiled._layout.make_layout`), a compile-time
@@ -29,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from smctune import objectives
+from smctune.simulate.compiled._atomic import take_next
 from smctune.simulate.compiled._fma import fma
 from smctune.simulate.compiled._layout import (
     ALIVE,
@@ -414,73 +418,152 @@ def _pad(Wn, idxn, nu, fill, alive, n_rows):
 
 @njit(inline="always")
 def run_units(
-    rhs, output, lay, unit_s, unit_lo, unit_m, x0, cst, D, NU, lanes, dt, n_steps, law,
+    rhs, output, lay, units, state, U, k0, k1, take, x0, cst, D, NU, lanes, dt, n_steps, law,
     lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record, traj,
-    z_out, met_out, code_out, tfail_out,
+    out,
 ):  # fmt: skip
-    """Integrate a group of work units over the horizon, in epochs with compaction between them.
+    """Integrate work units [0, U) of ``state`` over steps [k0, k1).
 
-    Unit u starts with candidates [unit_lo[u], unit_lo[u] + unit_m[u]) of
-    scenario unit_s[u] (units grouped by scenario); see :func:`step_unit`,
-    :func:`store_lane` and :func:`compact_units`.  ``compact`` False runs one
-    epoch (the whole horizon), with the same results bit for bit; recording
-    (``record``, into ``traj``) needs it False.  ``law``: (measured, tol, usat,
-    rlim, period), the controller's options (one tuple: a call of more than 30
-    arguments is one numba cannot inline).  Returns the number of compactions.
+    ``state``: (W, Wn, idx, idxn, us, usn, n_alive), the work arrays
+    (:func:`new_state`).  At k0 = 0 the units are built first: unit u holds
+    candidates [unit_lo[u], unit_lo[u] + unit_m[u]) of scenario unit_s[u]
+    (``units``, the three arrays; units grouped by scenario).  At k1 =
+    n_steps every lane is stored.
+
+    Two ways to share the work:
+
+    - ``take`` empty: the call runs every unit, in epochs, compacting between
+      them (if ``compact``) so that failed lanes stop costing compute.
+    - ``take`` (1,) int64, shared by the threads that run this span side by
+      side: each call takes the next unit not yet taken
+      (:func:`~smctune.simulate.compiled._atomic.take_next`) and integrates
+      it alone over the span, until none is left.  The caller compacts
+      between spans (:func:`merge_units`).
+
+    See :func:`step_unit`, :func:`store_lane` and :func:`compact_units`.
+    Recording (``record``, into ``traj``) needs ``compact`` False.  ``law``:
+    (measured, tol, usat, rlim, period), the controller's options; ``out``:
+    (z_out, met_out, code_out, tfail_out).  Tuples keep the call under 30
+    arguments, beyond which numba cannot inline it.
+
+    Returns
+    -------
+    (int, int) : the units live afterwards (those of the whole set when
+    ``take`` is empty, else 0), and the compactions made.
     """
     measured, tol, usat, rlim, period = law
+    W_all, Wn, idx_all, idxn, us_all, usn, n_alive = state
+    z_out, met_out, code_out, tfail_out = out
     L = LANES
-    U = unit_s.shape[0]
-    W = np.zeros((U, lay[TOTAL] * L))
-    Wn = np.empty((U if compact else 1, W.shape[1]))
-    idx = np.empty((U, L), dtype=np.int64)
-    idxn = np.empty((U, L), dtype=np.int64)
-    us = unit_s.copy()
-    usn = unit_s.copy()
-    n_alive = np.zeros(U, dtype=np.int64)
+    shared = take.shape[0] > 0
     compactions = 0
     late0 = 0.5 * n_steps * dt
     za, zs, u_row = lay[ZA] * L, lay[ZS] * L, lay[U_ROW] * L
     noisy = NU.shape[0] > 1 or NU.shape[1] > 1
+    k_start = k0
+    a, U_out = 0, 0
+    while True:
+        if shared:  # the next unit not taken, alone
+            a = take_next(take)
+            if a >= U:
+                break
+            b = a + 1
+        else:  # every unit, once
+            if a > 0:
+                break
+            b = U
+        # The group's work rows in an array of the call's own: the compiler then knows that
+        # nothing else aliases them, and keeps the stages' loops vectorised.
+        W = W_all[a:b].copy()
+        idx, us = idx_all[a:b], us_all[a:b]
+        G = b - a
+        if k_start == 0:
+            unit_s, unit_lo, unit_m = units
+            for u in range(G):
+                w = W[u]
+                s = unit_s[a + u]
+                us[u] = s
+                init_unit(
+                    lay, w, idx[u], s, unit_lo[a + u], unit_m[a + u], x0, lanes, lim_angle,
+                    lim_rail, last_out0,
+                )  # fmt: skip
+                if lay[U_ROW] >= lay[N_RATES]:  # u is computed from the state: u(0) too
+                    _copy_rows(w, zs, za, lay[NZ])
+                    output(w, 0.0, NU[s, 0] if noisy else NU[0, 0], cst[s], False)
+                    _copy_rows(w, za + u_row, zs + u_row, 1)
+                if record:
+                    _record_states(lay, w, s, 0, traj, idx[u])
+        k0 = k_start
+        by_epoch = compact and not shared
+        while k0 < k1:
+            e1 = min(k1, k0 + EPOCH) if by_epoch else k1
+            for u in range(G):
+                n_alive[a + u] = step_unit(
+                    rhs, output, lay, W[u], us[u], k0, e1, cst[us[u]], D, NU, dt, measured, tol,
+                    usat, rlim, period, diverge_limit, band, settle_after, late0, record, traj,
+                    idx[u],
+                )  # fmt: skip
+            k0 = e1
+            if k0 < k1:
+                G_new = compact_units(
+                    lay, W, Wn, idx, idxn, us, usn, n_alive, G, z_out, met_out, code_out,
+                    tfail_out,
+                )  # fmt: skip
+                compactions += 1 if G_new < G else 0
+                G = G_new
+        if k1 == n_steps:
+            if record:  # the signals at T: one more first stage on the final states
+                for u in range(G):
+                    w = W[u]
+                    s = us[u]
+                    _copy_rows(w, zs, za, lay[NZ])
+                    nu = NU[s, n_steps] if noisy else NU[0, 0]
+                    rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
+                        measured, tol, usat, rlim, period > 0)  # fmt: skip
+                    _record_signals(lay, w, s, n_steps, traj, idx[u])
+            for u in range(G):
+                for p in range(L):
+                    if idx[u, p] >= 0:
+                        store_lane(lay, W[u], p, us[u], idx[u, p], z_out, met_out, code_out,
+                                   tfail_out)  # fmt: skip
+        for u in range(G):
+            for i in range(W.shape[1]):
+                W_all[a + u, i] = W[u, i]
+        U_out = 0 if shared else G
+        a = b
+    return U_out, compactions
+
+
+@njit(inline="always")
+def merge_units(lay, state, U, out):
+    """Compact units [0, U) of ``state`` as one group: the end of an epoch shared by threads.
+
+    The threads' groups, moved next to each other in order, may each end a
+    scenario with a part-filled unit; this packs them as one group would.
+    Returns the number of units now.
+    """
+    W, Wn, idx, idxn, us, usn, n_alive = state
+    z_out, met_out, code_out, tfail_out = out
+    alive = lay[ALIVE] * LANES
     for u in range(U):
-        w = W[u]
-        init_unit(
-            lay, w, idx[u], unit_s[u], unit_lo[u], unit_m[u], x0, lanes, lim_angle, lim_rail,
-            last_out0,
-        )  # fmt: skip
-        if lay[U_ROW] >= lay[N_RATES]:  # u is computed from the state: u(0) too
-            _copy_rows(w, zs, za, lay[NZ])
-            output(w, 0.0, NU[us[u], 0] if noisy else NU[0, 0], cst[us[u]], False)
-            _copy_rows(w, za + u_row, zs + u_row, 1)
-        if record:
-            _record_states(lay, w, us[u], 0, traj, idx[u])
-    k0 = 0
-    while k0 < n_steps:
-        k1 = n_steps if not compact else min(n_steps, k0 + EPOCH)
-        for u in range(U):
-            n_alive[u] = step_unit(
-                rhs, output, lay, W[u], us[u], k0, k1, cst[us[u]], D, NU, dt, measured, tol,
-                usat, rlim, period, diverge_limit, band, settle_after, late0, record, traj,
-                idx[u],
-            )  # fmt: skip
-        k0 = k1
-        if k0 < n_steps:
-            U_new = compact_units(
-                lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
-            )
-            compactions += 1 if U_new < U else 0
-            U = U_new
-    if record:  # the signals at T: one more first stage on the final states
-        for u in range(U):
-            w = W[u]
-            s = us[u]
-            _copy_rows(w, zs, za, lay[NZ])
-            nu = NU[s, n_steps] if noisy else NU[0, 0]
-            rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s], measured,
-                tol, usat, rlim, period > 0)  # fmt: skip
-            _record_signals(lay, w, s, n_steps, traj, idx[u])
-    for u in range(U):
-        for p in range(L):
-            if idx[u, p] >= 0:
-                store_lane(lay, W[u], p, us[u], idx[u, p], z_out, met_out, code_out, tfail_out)
-    return compactions
+        n_alive[u] = 0
+        for p in range(LANES):
+            n_alive[u] += 1 if W[u, alive + p] > 0.0 else 0
+    return compact_units(
+        lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
+    )
+
+
+def new_state(lay, U: int, compact: bool):
+    """The work arrays of U units: (W, Wn, idx, idxn, us, usn, n_alive).
+
+    W (U, TOTAL * LANES) holds each unit's rows; idx (U, LANES) each lane's
+    candidate (-1: padding); us (U,) each unit's scenario; n_alive (U,) its
+    live lanes; Wn, idxn, usn are compaction's scratch (Wn one row when
+    nothing is compacted).
+    """
+    W = np.zeros((U, lay[TOTAL] * LANES))
+    Wn = np.empty((U if compact else 1, W.shape[1]))
+    idx = np.empty((U, LANES), dtype=np.int64)
+    return (W, Wn, idx, np.empty_like(idx), np.zeros(U, np.int64), np.zeros(U, np.int64),
+            np.zeros(U, np.int64))  # fmt: skip
