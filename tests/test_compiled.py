@@ -341,6 +341,27 @@ def test_results_do_not_depend_on_threads_calls_or_slices():
         assert_identical(compiled(plant, asmc(), gains[i], sc), batch, 0, i)
 
 
+@pytest.mark.parametrize("span", [32, 100, 512])
+def test_threads_sharing_spans_change_nothing(monkeypatch, span):
+    # Three scenarios, lanes failing through the horizon: the threads take the units of each
+    # span from a shared counter and the survivors are merged between spans (spans of 32
+    # steps: a merge at every epoch; of 100: spans that end inside epochs).
+    from smctune.simulate.compiled import _driver
+
+    plant = PLANTS["dipc"]()
+    gains = mixed_asmc(plant, count=94, seed=5)
+    sc = scenarios_for(plant, "smooth", t_final=1.5, count=3, perturbation=perturbation(plant))
+    alone = compiled(plant, asmc(), gains, sc, threads=1)
+    failed_in = np.unique(alone.t_fail[np.isfinite(alone.t_fail)] // (span * sc.dt))
+    assert failed_in.size >= 2 and (alone.status == st.OK).any()  # merges with work left
+    monkeypatch.setattr(_driver, "REBALANCE", span)
+    for threads in (2, 3):
+        stats = {}
+        shared = compiled(plant, asmc(), gains, sc, threads=threads, stats=stats)
+        assert stats["units"] == 9 and stats["compactions"] >= 1
+        assert_identical(shared, alone)
+
+
 def test_recorded_trajectories_match_the_reference(plant, controller):
     gains = gains_for(plant, controller, count=4)
     sc = scenarios_for(plant, "held", t_final=0.5, count=2)
