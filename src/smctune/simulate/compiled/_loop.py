@@ -7,18 +7,19 @@ LANES lanes of one scenario whose state lives in one row of a 2-D work array
 fails is frozen (its state and metrics stop changing, selected rather than
 multiplied by a mask, so nothing becomes NaN).
 
-A call integrates a group of consecutive units over a span of steps, in
-epochs: every unit of the group runs the same steps [k0, k1).  Between
-epochs, if the surviving lanes of a scenario fit in fewer units, they are
-compacted: failed lanes are written out and the survivors are packed, in
-their order, into as few units as possible (the rest of a unit is padding,
-never alive and never stored), so that failed lanes stop costing compute.
-Threads run groups side by side over one span, and the caller merges their
-units between spans (:func:`merge_units`) and deals them out again, so that
-the threads stay even as lanes fail.  Lanes never interact and a lane
+A call integrates work units over a span of steps [k0, k1).  Alone, it
+runs all of them in epochs: every unit runs the same steps.  Between epochs,
+if the surviving lanes of a scenario fit in fewer units, they are compacted:
+failed lanes are written out and the survivors are packed, in their order,
+into as few units as possible (the rest of a unit is padding, never alive and
+never stored), so that failed lanes stop costing compute.  Calls on several
+threads share a span instead: each takes the next unit from a shared counter
+and integrates it alone over the span, and the caller compacts all units
+between spans (:func:`merge_units`), so that the threads finish a span
+together however their units fail.  Lanes never interact and a lane
 computes the same operations whatever lane or unit it sits in, so results
-depend neither on blocking, compaction, spans nor on how the units are split
-between threads.
+depend neither on blocking, compaction, spans nor on which thread runs a
+unit.
 
 Every function takes the kernel's layout tuple ``lay``
 (:func:`~smctune.simulate.compiled._layout.make_layout`), a compile-time
@@ -472,8 +473,8 @@ def run_units(
             if a > 0:
                 break
             b = U
-        # The group's work rows in an array of the call's own: the compiler then knows that
-        # nothing else aliases them, and keeps the stages' loops vectorised.
+        # The work rows copied to an array of the call's own (a few microseconds): run on
+        # the shared array itself, two threads side by side were about 10% slower.
         W = W_all[a:b].copy()
         idx, us = idx_all[a:b], us_all[a:b]
         G = b - a
@@ -536,11 +537,12 @@ def run_units(
 
 @njit(inline="always")
 def merge_units(lay, state, U, out):
-    """Compact units [0, U) of ``state`` as one group: the end of an epoch shared by threads.
+    """Compact units [0, U) of ``state`` after a span that threads shared.
 
-    The threads' groups, moved next to each other in order, may each end a
-    scenario with a part-filled unit; this packs them as one group would.
-    Returns the number of units now.
+    Each unit was integrated alone over the span, so failed lanes are still
+    in place; this writes them out and packs the survivors as compaction
+    between epochs does (:func:`compact_units`).  Returns the number of units
+    now.
     """
     W, Wn, idx, idxn, us, usn, n_alive = state
     z_out, met_out, code_out, tfail_out = out
