@@ -57,12 +57,26 @@ def kernel_for(plant: Plant, controller: Controller, mismatch: bool = False):
 
     pair = (type(plant), type(controller), repr(controller.options()), plant.n, mismatch)
     if pair not in _KERNELS:
-        _KERNELS[pair] = load_generated(
+        kernel = load_generated(
             f"kernel_{plant.name}_{controller.name}{'_mismatch' if mismatch else ''}",
             kernel_key(plant, controller, mismatch),
             lambda: kernel_source(plant, controller, mismatch=mismatch),
         )
+        _load_merge(kernel)
+        _KERNELS[pair] = kernel
     return _KERNELS[pair]
+
+
+def _load_merge(kernel) -> None:
+    """Compile (or load from the cache) the kernel's merge of units now, on no units.
+
+    Otherwise its compilation (seconds, cold) would fall inside the first
+    simulation that threads share, such as a benchmark's timed call.
+    """
+    lay = kernel.LAYOUT
+    out = (np.empty((1, lay[NZ], 1)), np.empty((1, kernel.N + N_METRICS_EXTRA, 1)),
+           np.empty((1, 1), dtype=np.int8), np.empty((1, 1)))  # fmt: skip
+    kernel.merge(*new_state(lay, 1, True), 0, *out)
 
 
 def plan_units(P: int, S: int):
