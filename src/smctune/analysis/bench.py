@@ -70,11 +70,25 @@ def gain_mix(plant, count: int, stable_fraction: float = 0.5, seed: int = 0) -> 
     return np.array(rows)[rng.permutation(count)]
 
 
-def converged_population() -> np.ndarray:
-    """Gains (300, 10) of a converged DIPC population (generation 200 of the paper's setting)."""
-    path = resources.files("smctune.analysis") / "data" / "converged_dipc.csv"
+def _stored_gains(name: str) -> np.ndarray:
+    path = resources.files("smctune.analysis") / "data" / name
     with resources.as_file(path) as p:
         return pd.read_csv(p).to_numpy(dtype=float)
+
+
+def converged_population() -> np.ndarray:
+    """Gains (300, 10) of a converged DIPC population (generation 200 of the paper's setting)."""
+    return _stored_gains("converged_dipc.csv")
+
+
+def midrun_population() -> np.ndarray:
+    """Gains (300, 10) of the population at generation 3500 of the paper's 7000-generation run.
+
+    A generation's cost changes over the run (its children fail more or less
+    early as the front moves), so the projection of the full run is sampled
+    from the middle of one, not from generation 200.
+    """
+    return _stored_gains("midrun_dipc.csv")
 
 
 def _best_time(fn, repeats: int) -> tuple[float, object]:
@@ -410,10 +424,11 @@ def run_bench(
 
     The search is the paper's setting (``Config()``: the DIPC, P = 300, T = 10 s),
     sampled twice: its first generations (mostly failing, cheap candidates) and
-    a search seeded with a converged population, whose every member survives
-    the horizon as in all but the first dozen generations of the full run.  The
-    full run is projected from the converged sample (and, for comparison, from
-    the first).  ``quick`` shrinks every workload to a smoke run (:data:`QUICK`).
+    a search seeded with the population of generation 3500 of the full run
+    (:func:`midrun_population`; every member survives the horizon, as in all but
+    the first dozen generations of the run).  The full run is projected from
+    the converged sample (and, for comparison, from the first).  ``quick``
+    shrinks every workload to a smoke run (:data:`QUICK`).
     """
     from smctune import config as config_mod
     from smctune.archive.rundir import versions
@@ -423,15 +438,15 @@ def run_bench(
     result = measure_throughput(**throughput)
     paper = config_mod.validate(QUICK["search"] if quick else {}, "the paper's setting")
     first = result["generation"] = generation_breakdown(paper, generations)
-    seeds = converged_population()[: paper.algorithm.population]
+    seeds = midrun_population()[: paper.algorithm.population]
     converged = result["generation_converged"] = generation_breakdown(paper, generations, seeds)
     G = paper.algorithm.generations
     result["projection"] = {
         "generations": G,
         "wall_s_converged": converged["start_s"] + converged["wall_s_per_gen"] * G,
         "wall_s_from_first": first["start_s"] + first["wall_s_per_gen"] * G,
-        "basis": "converged: a search sample seeded with a converged population (every member "
-        "survives the horizon, as from generation 13 on in the paper's run); from_first: the "
+        "basis": "converged: a search sample seeded with generation 3500 of the paper's run "
+        "(every member survives the horizon, as from generation 13 on); from_first: the "
         "first generations of the paper's search (mostly failing, cheap candidates: optimistic)",
     }
     result["robust"] = robust_scaling(**(QUICK["robust"] if quick else {"t_final": t_final}))
@@ -458,7 +473,7 @@ def table(result: dict) -> str:
         rows.append(f"  {label:<46} {rate / 1e6:9.3f} M/s   x{rate / base:8.1f} vs numpy")
     for key, what in (
         ("generation", "the first generations of the search"),
-        ("generation_converged", "a converged search (seeded with a converged population)"),
+        ("generation_converged", "a converged search (seeded with generation 3500 of a full run)"),
     ):
         gen = result[key]
         rows.append("")
