@@ -24,7 +24,7 @@ from smctune.plants import Plant
 from smctune.plants.linear import linearise
 from smctune.scenarios import Scenarios, stack_params
 from smctune.simulate.compiled._layout import LANES, N_METRICS_EXTRA, NZ, U_ROW
-from smctune.simulate.compiled._loop import EPOCH, new_state
+from smctune.simulate.compiled._loop import EPOCH, MERGE_SOURCE, new_state
 from smctune.simulate.reference import Loop, has_mismatch
 from smctune.simulate.types import ControllerOptions, Limits, SimResult
 
@@ -67,8 +67,14 @@ def kernel_for(plant: Plant, controller: Controller, mismatch: bool = False):
     return _KERNELS[pair]
 
 
+@functools.cache
+def _merge():
+    """The merge of units every kernel shares (generated and compiled on first use)."""
+    return load_generated("merge", digest(list(_engine_sources())), lambda: MERGE_SOURCE).merge
+
+
 def _load_merge(kernel) -> None:
-    """Compile (or load from the cache) the kernel's merge of units now, on no units.
+    """Compile (or load from the cache) the merge of units now, on no units, for this layout.
 
     Otherwise its compilation (seconds, cold) would fall inside the first
     simulation that threads share, such as a benchmark's timed call.
@@ -76,7 +82,7 @@ def _load_merge(kernel) -> None:
     lay = kernel.LAYOUT
     out = (np.empty((1, lay[NZ], 1)), np.empty((1, kernel.N + N_METRICS_EXTRA, 1)),
            np.empty((1, 1), dtype=np.int8), np.empty((1, 1)))  # fmt: skip
-    kernel.merge(*new_state(lay, 1, True), 0, *out)
+    _merge()(lay, *new_state(lay, 1, True), 0, *out)
 
 
 def plan_units(P: int, S: int):
@@ -105,7 +111,7 @@ def _run_spans(kernel, run, pool, state, out, U, threads, n_steps, compact) -> i
     units one at a time from a shared counter, so that they finish together
     even where the cores run at different speeds (this machine's two do) or
     units fail at different times; between spans the survivors are compacted
-    (``kernel.merge``).  A call holds the GIL only to start and to return.
+    (:func:`_merge`).  A call holds the GIL only to start and to return.
     """
     none = np.zeros(0, dtype=np.int64)
     if not compact or threads == 1:
@@ -118,7 +124,7 @@ def _run_spans(kernel, run, pool, state, out, U, threads, n_steps, compact) -> i
         compactions += run(U, k0, k1, take)[1] + sum(h.result()[1] for h in helpers)
         k0 = k1
         if k0 < n_steps:
-            live = kernel.merge(*state, U, *out)
+            live = _merge()(kernel.LAYOUT, *state, U, *out)
             compactions += 1 if live < U else 0
             U = live
     return compactions

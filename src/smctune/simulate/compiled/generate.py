@@ -70,12 +70,7 @@ import numpy as np  # noqa: F401
 from numba import njit
 
 from smctune.simulate.compiled._layout import LANES  # noqa: F401
-from smctune.simulate.compiled._loop import (  # noqa: F401
-    merge_units,
-    no_output,
-    rk4_store,
-    run_units,
-)
+from smctune.simulate.compiled._loop import no_output, rk4_store, run_units  # noqa: F401
 from smctune.simulate.compiled._ops import exp, fma, sign, tanh  # noqa: F401
 from smctune.simulate.compiled._trig import all_small, sincos, sincos_small  # noqa: F401
 
@@ -102,14 +97,6 @@ def run(
         U, k0, k1, take, x0, cst, D, NU, lanes, dt, n_steps, law, lim_angle, lim_rail,
         diverge_limit, band, settle_after, last_out0, compact, record, traj,
         (z_out, met_out, code_out, tfail_out),
-    )
-
-
-@njit(nogil=True, cache=True)
-def merge(W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out):
-    """Compact units [0, U) as one group (see smctune.simulate.compiled._loop.merge_units)."""
-    return merge_units(
-        LAYOUT, (W, Wn, idx, idxn, us, usn, n_alive), U, (z_out, met_out, code_out, tfail_out)
     )
 '''
 
