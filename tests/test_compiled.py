@@ -362,6 +362,16 @@ def test_threads_sharing_spans_change_nothing(monkeypatch, span):
         assert_identical(shared, alone)
 
 
+def test_an_empty_population_gives_empty_results():
+    plant = PLANTS["dipc"]()
+    sc = scenarios_for(plant, "smooth", t_final=0.1, count=2)
+    for threads in (1, 2):
+        out = compiled(plant, asmc(), np.zeros((0, len(asmc().variables(plant.n)))), sc,
+                       threads=threads)  # fmt: skip
+        assert out.status.shape == (0, 2) and out.t_fail.shape == (0, 2)
+        assert all(v.shape == (0, 2) for v in out.metrics.values())
+
+
 def test_recorded_trajectories_match_the_reference(plant, controller):
     gains = gains_for(plant, controller, count=4)
     sc = scenarios_for(plant, "held", t_final=0.5, count=2)

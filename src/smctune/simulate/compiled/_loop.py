@@ -462,17 +462,18 @@ def run_units(
     za, zs, u_row = lay[ZA] * L, lay[ZS] * L, lay[U_ROW] * L
     noisy = NU.shape[0] > 1 or NU.shape[1] > 1
     k_start = k0
-    a, U_out = 0, 0
+    a, U_out, first = 0, 0, True
     while True:
         if shared:  # the next unit not taken, alone
             a = take_next(take)
             if a >= U:
                 break
             b = a + 1
-        else:  # every unit, once
-            if a > 0:
+        else:  # every unit, once (none: U = 0)
+            if not first:
                 break
             b = U
+        first = False
         # The work rows copied to an array of the call's own (a few microseconds): run on
         # the shared array itself, two threads side by side were about 10% slower.
         W = W_all[a:b].copy()
@@ -527,9 +528,7 @@ def run_units(
                     if idx[u, p] >= 0:
                         store_lane(lay, W[u], p, us[u], idx[u, p], z_out, met_out, code_out,
                                    tfail_out)  # fmt: skip
-        for u in range(G):
-            for i in range(W.shape[1]):
-                W_all[a + u, i] = W[u, i]
+        W_all[a : a + G] = W[:G]
         U_out = 0 if shared else G
         a = b
     return U_out, compactions
