@@ -343,9 +343,10 @@ def test_results_do_not_depend_on_threads_calls_or_slices():
 
 @pytest.mark.parametrize("span", [32, 100, 512])
 def test_threads_sharing_spans_change_nothing(monkeypatch, span):
-    # Three scenarios, lanes failing through the horizon: the threads take the units of each
-    # span from a shared counter and the survivors are merged between spans (spans of 32
-    # steps: a merge at every epoch; of 100: spans that end inside epochs).
+    # Three scenarios, lanes failing through the horizon: the threads take units for a span
+    # at a time from a shared schedule, and the ready units at a step are compacted as they
+    # are taken (spans of 32 steps: a compaction at every epoch; of 100: spans that end
+    # inside epochs).
     from smctune.simulate.compiled import _driver
 
     plant = PLANTS["dipc"]()

@@ -3,10 +3,10 @@
 Lanes are ordered scenario-major, so a work unit, a block of lanes of one
 scenario, sees one set of plant constants and one disturbance signal as
 scalars.  Each call of the kernel releases the GIL, so calls run in parallel
-on Python threads: side by side over spans of REBALANCE steps, they take the
-units one at a time, and the survivors are compacted between spans, so that
-the threads stay even as lanes fail.  A lane's result does not depend on its
-unit, span or thread.
+on Python threads: side by side, they share the units through a schedule,
+each taking the unit furthest behind for the next REBALANCE steps, and the
+survivors are compacted as units are taken, so that the threads stay even as
+lanes fail.  A lane's result does not depend on its unit, span or thread.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from smctune.plants import Plant
 from smctune.plants.linear import linearise
 from smctune.scenarios import Scenarios, stack_params
 from smctune.simulate.compiled._layout import LANES, N_METRICS_EXTRA, NZ, U_ROW
-from smctune.simulate.compiled._loop import EPOCH, MERGE_SOURCE, new_state
+from smctune.simulate.compiled._loop import EPOCH, new_state
 from smctune.simulate.reference import Loop, has_mismatch
 from smctune.simulate.types import ControllerOptions, Limits, SimResult
 
@@ -62,27 +62,8 @@ def kernel_for(plant: Plant, controller: Controller, mismatch: bool = False):
             kernel_key(plant, controller, mismatch),
             lambda: kernel_source(plant, controller, mismatch=mismatch),
         )
-        _load_merge(kernel)
         _KERNELS[pair] = kernel
     return _KERNELS[pair]
-
-
-@functools.cache
-def _merge():
-    """The merge of units every kernel shares (generated and compiled on first use)."""
-    return load_generated("merge", digest(list(_engine_sources())), lambda: MERGE_SOURCE).merge
-
-
-def _load_merge(kernel) -> None:
-    """Compile (or load from the cache) the merge of units now, on no units, for this layout.
-
-    Otherwise its compilation (seconds, cold) would fall inside the first
-    simulation that threads share, such as a benchmark's timed call.
-    """
-    lay = kernel.LAYOUT
-    out = (np.empty((1, lay[NZ], 1)), np.empty((1, kernel.N + N_METRICS_EXTRA, 1)),
-           np.empty((1, 1), dtype=np.int8), np.empty((1, 1)))  # fmt: skip
-    _merge()(lay, *new_state(lay, 1, True), 0, *out)
 
 
 def plan_units(P: int, S: int):
@@ -98,36 +79,28 @@ def plan_units(P: int, S: int):
     return np.repeat(np.arange(S, dtype=np.int64), lo.size), np.tile(lo, S), np.tile(m, S)
 
 
-# Steps between merges: after each span the units' survivors are pooled and packed afresh.
+# Steps a unit is integrated for each time a thread takes it: between two takes, the units
+# at the same step are compacted.
 REBALANCE = 16 * EPOCH
 
 
-def _run_spans(kernel, run, pool, state, out, U, threads, n_steps, compact) -> int:
+def _run_spans(run, pool, U, threads, n_steps, compact) -> int:
     """Run the units over the horizon; returns the number of compactions.
 
     On one thread or without compaction, one call runs every unit over the
-    horizon (compacting between its epochs).  Otherwise the horizon goes in
-    spans of REBALANCE steps: in each, ``threads`` calls side by side take the
-    units one at a time from a shared counter, so that they finish together
-    even where the cores run at different speeds (this machine's two do) or
-    units fail at different times; between spans the survivors are compacted
-    (:func:`_merge`).  A call holds the GIL only to start and to return.
+    horizon (compacting between its epochs).  Otherwise ``threads`` calls
+    side by side share a schedule (:func:`~smctune.simulate.compiled._loop._run_shared`):
+    each takes the ready unit furthest behind, integrates it REBALANCE steps
+    and gives it back, so that no call waits for another until the last
+    units; the ready units at a step are compacted as they are taken.  A call
+    holds the GIL only to start and to return.
     """
-    none = np.zeros(0, dtype=np.int64)
     if not compact or threads == 1:
-        return run(U, 0, n_steps, none)[1]
-    compactions, k0 = 0, 0
-    while k0 < n_steps and U > 0:
-        k1 = min(n_steps, k0 + REBALANCE)
-        take = np.zeros(1, dtype=np.int64)
-        helpers = [pool.submit(run, U, k0, k1, take) for _ in range(min(threads, U) - 1)]
-        compactions += run(U, k0, k1, take)[1] + sum(h.result()[1] for h in helpers)
-        k0 = k1
-        if k0 < n_steps:
-            live = _merge()(kernel.LAYOUT, *state, U, *out)
-            compactions += 1 if live < U else 0
-            U = live
-    return compactions
+        return run(U, 0, n_steps, np.zeros(0, dtype=np.int64))[1]
+    sched = np.zeros(2 + 2 * U, dtype=np.int64)  # [lock, span, status (U), step (U)]
+    sched[1] = REBALANCE
+    helpers = [pool.submit(run, U, 0, n_steps, sched) for _ in range(threads - 1)]
+    return run(U, 0, n_steps, sched)[1] + sum(h.result()[1] for h in helpers)
 
 
 def _columns(values, shape) -> np.ndarray:
@@ -251,16 +224,15 @@ def simulate(
     state = new_state(lay, units[0].size, compact)
     out = (z_out, met, code, t_fail)
 
-    def run(U, k0, k1, take):
+    def run(U, k0, k1, sched):
         return kernel.run(
-            *units, *state, U, k0, k1, take, x0, cst, D, NU, lanes, float(dt), int(N), law,
+            *units, *state, U, k0, k1, sched, x0, cst, D, NU, lanes, float(dt), int(N), law,
             lim_angle, lim_rail, float(limits.diverge_limit), float(limits.settle_band),
             settle_after, last_out0, compact, bool(record), traj, *out,
         )  # fmt: skip
 
     with ThreadPoolExecutor(threads - 1 or 1) as pool:  # helpers: this thread works too
-        compactions = _run_spans(kernel, run, pool, state, out, units[0].size, threads, N,
-                                 compact)  # fmt: skip
+        compactions = _run_spans(run, pool, units[0].size, threads, N, compact)
     if stats is not None:
         stats.update(units=int(units[0].size), compactions=int(compactions))
 

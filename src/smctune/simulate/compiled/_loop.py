@@ -13,13 +13,13 @@ if the surviving lanes of a scenario fit in fewer units, they are compacted:
 failed lanes are written out and the survivors are packed, in their order,
 into as few units as possible (the rest of a unit is padding, never alive and
 never stored), so that failed lanes stop costing compute.  Calls on several
-threads share a span instead: each takes the next unit from a shared counter
-and integrates it alone over the span, and the caller compacts all units
-between spans (:func:`merge_units`), so that the threads finish a span
-together however their units fail.  Lanes never interact and a lane
-computes the same operations whatever lane or unit it sits in, so results
-depend neither on blocking, compaction, spans nor on which thread runs a
-unit.
+threads share the units instead (:func:`_run_shared`): each takes the ready
+unit furthest behind, integrates it alone over a span of steps and gives it
+back, and the ready units at the same step are compacted as they are taken,
+so that no thread waits for another until the last units.  Lanes never
+interact and a lane computes the same operations whatever lane or unit it
+sits in, so results depend neither on blocking, compaction, spans nor on
+which thread runs a unit.
 
 Every function takes the kernel's layout tuple ``lay``
 (:func:`~smctune.simulate.compiled._layout.make_layout`), a compile-time
@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from smctune import objectives
-from smctune.simulate.compiled._atomic import take_next
+from smctune.simulate.compiled._atomic import try_lock, unlock
 from smctune.simulate.compiled._fma import fma
 from smctune.simulate.compiled._layout import (
     ALIVE,
@@ -418,8 +418,183 @@ def _pad(Wn, idxn, nu, fill, alive, n_rows):
 
 
 @njit(inline="always")
+def _start_unit(output, lay, w, idx_u, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0, cst,
+                NU, record, traj):  # fmt: skip
+    """Build unit row w at t = 0: candidates [lo, lo + m) of scenario s (:func:`init_unit`)."""
+    L = LANES
+    za, zs, u_row = lay[ZA] * L, lay[ZS] * L, lay[U_ROW] * L
+    noisy = NU.shape[0] > 1 or NU.shape[1] > 1
+    init_unit(lay, w, idx_u, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0)
+    if lay[U_ROW] >= lay[N_RATES]:  # u is computed from the state: u(0) too
+        _copy_rows(w, zs, za, lay[NZ])
+        output(w, 0.0, NU[s, 0] if noisy else NU[0, 0], cst[s], False)
+        _copy_rows(w, za + u_row, zs + u_row, 1)
+    if record:
+        _record_states(lay, w, s, 0, traj, idx_u)
+
+
+@njit(inline="always")
+def _store_unit(lay, w, idx_u, s, z_out, met_out, code_out, tfail_out):
+    """Write every real lane of unit row w (scenario s) to the outputs."""
+    for p in range(LANES):
+        if idx_u[p] >= 0:
+            store_lane(lay, w, p, s, idx_u[p], z_out, met_out, code_out, tfail_out)
+
+
+# A shared schedule (int64): [lock, span, status (U), step (U)].  A unit is ready to be
+# taken, held by one thread, or done (its lanes stored, or merged into another unit).
+READY, HELD, DONE = 0, 1, 2
+
+
+@njit(inline="always")
+def _lock(sched):
+    while not try_lock(sched):
+        pass
+
+
+@njit(cache=True)
+def merge_group(lay, state, sched, U, best, out):
+    """Pack the survivors of the ready units at unit ``best``'s step and scenario.
+
+    Called under the schedule's lock.  The group's failed lanes are written
+    out and its survivors, in unit then lane order, fill as few of its units
+    as possible (the lowest-numbered ones; the rest are done), as
+    :func:`compact_units` packs a scenario.  Lanes never interact, so which
+    units meet here does not change any result.  Compiled once for every
+    kernel, not inlined (the layout is an argument).
+
+    Returns
+    -------
+    (int, int) : the group's first unit (now to be taken), and 1 if it
+    shrank, else 0.
+    """
+    W, Wn, idx, idxn, us, usn, n_alive = state
+    z_out, met_out, code_out, tfail_out = out
+    L = LANES
+    status, step = sched[2 : 2 + U], sched[2 + U : 2 + 2 * U]
+    alive, n_rows = lay[ALIVE], W.shape[1] // L
+    s, k = us[best], step[best]
+    members = np.empty(U, np.int64)
+    m, total = 0, 0
+    for u in range(U):
+        if status[u] == READY and step[u] == k and us[u] == s:
+            members[m] = u
+            total += n_alive[u]
+            m += 1
+    need = (total + L - 1) // L
+    if need >= m:
+        return members[0], 0
+    nu, fill = 0, 0
+    for i in range(m):
+        u = members[i]
+        for p in range(L):
+            e = idx[u, p]
+            if e < 0:
+                continue
+            if W[u, alive * L + p] > 0.0:
+                for r in range(n_rows):
+                    Wn[nu, r * L + fill] = W[u, r * L + p]
+                idxn[nu, fill] = e
+                fill += 1
+                if fill == L:
+                    n_alive[members[nu]] = L
+                    nu, fill = nu + 1, 0
+            else:
+                store_lane(lay, W[u], p, s, e, z_out, met_out, code_out, tfail_out)
+    if fill > 0:
+        _pad(Wn, idxn, nu, fill, alive, n_rows)
+        n_alive[members[nu]] = fill
+        nu += 1
+    for i in range(m):
+        u = members[i]
+        if i < nu:
+            for p in range(L):
+                idx[u, p] = idxn[i, p]
+            for j in range(W.shape[1]):
+                W[u, j] = Wn[i, j]
+        else:
+            status[u] = DONE
+    return members[0], 1
+
+
+@njit(inline="always")
+def _take(lay, state, sched, U, out):
+    """Hold the ready unit furthest behind, after merging its group; (-1, 0) if none is ready."""
+    status, step = sched[2 : 2 + U], sched[2 + U : 2 + 2 * U]
+    _lock(sched)
+    best = -1
+    for u in range(U):
+        if status[u] == READY and (best < 0 or step[u] < step[best]):
+            best = u
+    shrank = 0
+    if best >= 0:
+        if step[best] > 0:
+            best, shrank = merge_group(lay, state, sched, U, best, out)
+        status[best] = HELD
+    unlock(sched)
+    return best, shrank
+
+
+@njit(inline="always")
+def _run_shared(
+    rhs, output, lay, units, state, U, sched, x0, cst, D, NU, lanes, dt, n_steps, law,
+    lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, traj, out,
+):  # fmt: skip
+    """One thread's share of units [0, U): take a unit, integrate it one span, give it back.
+
+    Every call on the same ``sched`` (:data:`READY` ...) runs this loop side
+    by side: each holds one unit at a time, the ready unit furthest behind,
+    integrates it alone over the next ``sched[1]`` steps and gives it back,
+    until no unit is ready (the rest are done, or held by calls that carry
+    them on).  Before a unit is taken, the ready units at its step and of its
+    scenario are compacted (:func:`merge_group`).  So no call waits for
+    another between spans, and failed lanes stop costing compute.  Returns
+    the number of compactions.
+    """
+    measured, tol, usat, rlim, period = law
+    W_all, Wn, idx_all, idxn, us_all, usn, n_alive = state
+    z_out, met_out, code_out, tfail_out = out
+    unit_s, unit_lo, unit_m = units
+    status, step = sched[2 : 2 + U], sched[2 + U : 2 + 2 * U]
+    span = sched[1]
+    late0 = 0.5 * n_steps * dt
+    # The work row copied to an array of the call's own: run on the shared array itself,
+    # two threads side by side were about 10% slower.
+    W = np.empty((1, W_all.shape[1]))
+    compactions = 0
+    while True:
+        u, shrank = _take(lay, state, sched, U, out)
+        compactions += shrank
+        if u < 0:
+            return compactions
+        k0 = step[u]
+        k1 = min(n_steps, k0 + span)
+        w, idx_u = W[0], idx_all[u]
+        w[:] = W_all[u]
+        if k0 == 0:
+            us_all[u] = unit_s[u]
+            _start_unit(output, lay, w, idx_u, unit_s[u], unit_lo[u], unit_m[u], x0, lanes,
+                        lim_angle, lim_rail, last_out0, cst, NU, False, traj)  # fmt: skip
+        s = us_all[u]
+        live = step_unit(
+            rhs, output, lay, w, s, k0, k1, cst[s], D, NU, dt, measured, tol, usat, rlim, period,
+            diverge_limit, band, settle_after, late0, False, traj, idx_u,
+        )  # fmt: skip
+        over = k1 == n_steps or live == 0
+        if over:
+            _store_unit(lay, w, idx_u, s, z_out, met_out, code_out, tfail_out)
+        else:
+            W_all[u] = w
+        _lock(sched)
+        n_alive[u] = live
+        step[u] = k1
+        status[u] = DONE if over else READY
+        unlock(sched)
+
+
+@njit(inline="always")
 def run_units(
-    rhs, output, lay, units, state, U, k0, k1, take, x0, cst, D, NU, lanes, dt, n_steps, law,
+    rhs, output, lay, units, state, U, k0, k1, sched, x0, cst, D, NU, lanes, dt, n_steps, law,
     lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, compact, record, traj,
     out,
 ):  # fmt: skip
@@ -433,13 +608,11 @@ def run_units(
 
     Two ways to share the work:
 
-    - ``take`` empty: the call runs every unit, in epochs, compacting between
+    - ``sched`` empty: the call runs every unit, in epochs, compacting between
       them (if ``compact``) so that failed lanes stop costing compute.
-    - ``take`` (1,) int64, shared by the threads that run this span side by
-      side: each call takes the next unit not yet taken
-      (:func:`~smctune.simulate.compiled._atomic.take_next`) and integrates
-      it alone over the span, until none is left.  The caller compacts
-      between spans (:func:`merge_units`).
+    - ``sched`` a shared schedule (:data:`READY`): calls on several threads
+      share the units over the whole horizon, span by span
+      (:func:`_run_shared`; k0, k1 are 0 and n_steps).
 
     See :func:`step_unit`, :func:`store_lane` and :func:`compact_units`.
     Recording (``record``, into ``traj``) needs ``compact`` False.  ``law``:
@@ -449,128 +622,60 @@ def run_units(
 
     Returns
     -------
-    (int, int) : the units live afterwards (those of the whole set when
-    ``take`` is empty, else 0), and the compactions made.
+    (int, int) : the units live afterwards (0 when shared), and the
+    compactions made.
     """
+    if sched.shape[0] > 0:
+        shrank = _run_shared(
+            rhs, output, lay, units, state, U, sched, x0, cst, D, NU, lanes, dt, n_steps, law,
+            lim_angle, lim_rail, diverge_limit, band, settle_after, last_out0, traj, out,
+        )  # fmt: skip
+        return 0, shrank
     measured, tol, usat, rlim, period = law
-    W_all, Wn, idx_all, idxn, us_all, usn, n_alive = state
+    W_all, Wn, idx, idxn, us, usn, n_alive = state
     z_out, met_out, code_out, tfail_out = out
     L = LANES
-    shared = take.shape[0] > 0
     compactions = 0
     late0 = 0.5 * n_steps * dt
-    za, zs, u_row = lay[ZA] * L, lay[ZS] * L, lay[U_ROW] * L
+    za, zs = lay[ZA] * L, lay[ZS] * L
     noisy = NU.shape[0] > 1 or NU.shape[1] > 1
-    k_start = k0
-    a, U_out, first = 0, 0, True
-    while True:
-        if shared:  # the next unit not taken, alone
-            a = take_next(take)
-            if a >= U:
-                break
-            b = a + 1
-        else:  # every unit, once (none: U = 0)
-            if not first:
-                break
-            b = U
-        first = False
-        # The work rows copied to an array of the call's own (a few microseconds): run on
-        # the shared array itself, two threads side by side were about 10% slower.
-        W = W_all[a:b].copy()
-        idx, us = idx_all[a:b], us_all[a:b]
-        G = b - a
-        if k_start == 0:
-            unit_s, unit_lo, unit_m = units
+    W = W_all[:U].copy()
+    G = U
+    if k0 == 0:
+        unit_s, unit_lo, unit_m = units
+        for u in range(G):
+            us[u] = unit_s[u]
+            _start_unit(output, lay, W[u], idx[u], unit_s[u], unit_lo[u], unit_m[u], x0, lanes,
+                        lim_angle, lim_rail, last_out0, cst, NU, record, traj)  # fmt: skip
+    while k0 < k1:
+        e1 = min(k1, k0 + EPOCH) if compact else k1
+        for u in range(G):
+            n_alive[u] = step_unit(
+                rhs, output, lay, W[u], us[u], k0, e1, cst[us[u]], D, NU, dt, measured, tol,
+                usat, rlim, period, diverge_limit, band, settle_after, late0, record, traj,
+                idx[u],
+            )  # fmt: skip
+        k0 = e1
+        if k0 < k1:
+            G_new = compact_units(
+                lay, W, Wn, idx, idxn, us, usn, n_alive, G, z_out, met_out, code_out, tfail_out
+            )  # fmt: skip
+            compactions += 1 if G_new < G else 0
+            G = G_new
+    if k1 == n_steps:
+        if record:  # the signals at T: one more first stage on the final states
             for u in range(G):
                 w = W[u]
-                s = unit_s[a + u]
-                us[u] = s
-                init_unit(
-                    lay, w, idx[u], s, unit_lo[a + u], unit_m[a + u], x0, lanes, lim_angle,
-                    lim_rail, last_out0,
-                )  # fmt: skip
-                if lay[U_ROW] >= lay[N_RATES]:  # u is computed from the state: u(0) too
-                    _copy_rows(w, zs, za, lay[NZ])
-                    output(w, 0.0, NU[s, 0] if noisy else NU[0, 0], cst[s], False)
-                    _copy_rows(w, za + u_row, zs + u_row, 1)
-                if record:
-                    _record_states(lay, w, s, 0, traj, idx[u])
-        k0 = k_start
-        by_epoch = compact and not shared
-        while k0 < k1:
-            e1 = min(k1, k0 + EPOCH) if by_epoch else k1
-            for u in range(G):
-                n_alive[a + u] = step_unit(
-                    rhs, output, lay, W[u], us[u], k0, e1, cst[us[u]], D, NU, dt, measured, tol,
-                    usat, rlim, period, diverge_limit, band, settle_after, late0, record, traj,
-                    idx[u],
-                )  # fmt: skip
-            k0 = e1
-            if k0 < k1:
-                G_new = compact_units(
-                    lay, W, Wn, idx, idxn, us, usn, n_alive, G, z_out, met_out, code_out,
-                    tfail_out,
-                )  # fmt: skip
-                compactions += 1 if G_new < G else 0
-                G = G_new
-        if k1 == n_steps:
-            if record:  # the signals at T: one more first stage on the final states
-                for u in range(G):
-                    w = W[u]
-                    s = us[u]
-                    _copy_rows(w, zs, za, lay[NZ])
-                    nu = NU[s, n_steps] if noisy else NU[0, 0]
-                    rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
-                        measured, tol, usat, rlim, period > 0)  # fmt: skip
-                    _record_signals(lay, w, s, n_steps, traj, idx[u])
-            for u in range(G):
-                for p in range(L):
-                    if idx[u, p] >= 0:
-                        store_lane(lay, W[u], p, us[u], idx[u, p], z_out, met_out, code_out,
-                                   tfail_out)  # fmt: skip
-        W_all[a : a + G] = W[:G]
-        U_out = 0 if shared else G
-        a = b
-    return U_out, compactions
-
-
-@njit(inline="always")
-def merge_units(lay, state, U, out):
-    """Compact units [0, U) of ``state`` after a span that threads shared.
-
-    Each unit was integrated alone over the span, so failed lanes are still
-    in place; this writes them out and packs the survivors as compaction
-    between epochs does (:func:`compact_units`).  Returns the number of units
-    now.
-    """
-    W, Wn, idx, idxn, us, usn, n_alive = state
-    z_out, met_out, code_out, tfail_out = out
-    alive = lay[ALIVE] * LANES
-    for u in range(U):
-        n_alive[u] = 0
-        for p in range(LANES):
-            n_alive[u] += 1 if W[u, alive + p] > 0.0 else 0
-    return compact_units(
-        lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
-    )
-
-
-# One merge serves every kernel (the layout is an argument, not a constant): compiled once per
-# engine version, not once per plant x controller pair.
-MERGE_SOURCE = '''"""Generated by smctune: the merge every kernel shares; do not edit."""
-
-from numba import njit
-
-from smctune.simulate.compiled._loop import merge_units
-
-
-@njit(nogil=True, cache=True)
-def merge(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out):
-    """Compact units [0, U) after a shared span (smctune.simulate.compiled._loop.merge_units)."""
-    return merge_units(
-        lay, (W, Wn, idx, idxn, us, usn, n_alive), U, (z_out, met_out, code_out, tfail_out)
-    )
-'''
+                s = us[u]
+                _copy_rows(w, zs, za, lay[NZ])
+                nu = NU[s, n_steps] if noisy else NU[0, 0]
+                rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
+                    measured, tol, usat, rlim, period > 0)  # fmt: skip
+                _record_signals(lay, w, s, n_steps, traj, idx[u])
+        for u in range(G):
+            _store_unit(lay, W[u], idx[u], us[u], z_out, met_out, code_out, tfail_out)
+    W_all[:G] = W[:G]
+    return G, compactions
 
 
 def new_state(lay, U: int, compact: bool):

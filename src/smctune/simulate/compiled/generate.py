@@ -87,14 +87,14 @@ MISMATCH = {mismatch}
 
 RUN_SOURCE = '''@njit(nogil=True, error_model="numpy", cache=True)
 def run(
-    unit_s, unit_lo, unit_m, W, Wn, idx, idxn, us, usn, n_alive, U, k0, k1, take, x0, cst, D,
+    unit_s, unit_lo, unit_m, W, Wn, idx, idxn, us, usn, n_alive, U, k0, k1, sched, x0, cst, D,
     NU, lanes, dt, n_steps, law, lim_angle, lim_rail, diverge_limit, band, settle_after,
     last_out0, compact, record, traj, z_out, met_out, code_out, tfail_out,
 ):
     """Integrate work units over steps [k0, k1) (see smctune.simulate.compiled._loop.run_units)."""
     return run_units(
         rhs, {output}, LAYOUT, (unit_s, unit_lo, unit_m), (W, Wn, idx, idxn, us, usn, n_alive),
-        U, k0, k1, take, x0, cst, D, NU, lanes, dt, n_steps, law, lim_angle, lim_rail,
+        U, k0, k1, sched, x0, cst, D, NU, lanes, dt, n_steps, law, lim_angle, lim_rail,
         diverge_limit, band, settle_after, last_out0, compact, record, traj,
         (z_out, met_out, code_out, tfail_out),
     )
