@@ -381,20 +381,8 @@ def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, co
         if fill > 0 and usn[nu] != s:
             _pad(Wn, idxn, nu, fill, alive, n_rows)
             nu, fill = nu + 1, 0
-        for p in range(L):
-            e = idx[u, p]
-            if e < 0:
-                continue
-            if W[u, alive * L + p] > 0.0:
-                for r in range(n_rows):
-                    Wn[nu, r * L + fill] = W[u, r * L + p]
-                idxn[nu, fill] = e
-                usn[nu] = s
-                fill += 1
-                if fill == L:
-                    nu, fill = nu + 1, 0
-            else:
-                store_lane(lay, W[u], p, s, e, z_out, met_out, code_out, tfail_out)
+        nu, fill = _pack_lanes(lay, W, u, s, idx, Wn, idxn, usn, nu, fill,
+                               (z_out, met_out, code_out, tfail_out))  # fmt: skip
     if fill > 0:
         _pad(Wn, idxn, nu, fill, alive, n_rows)
         nu += 1
@@ -405,6 +393,31 @@ def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, co
         for i in range(W.shape[1]):
             W[v, i] = Wn[v, i]
     return nu
+
+
+@njit(inline="always")
+def _pack_lanes(lay, W, u, s, idx, Wn, idxn, usn, nu, fill, out):
+    """Unit u's survivors (scenario s) into the packed units Wn from lane ``fill`` of unit
+    ``nu`` on, in lane order; its failed lanes are written out.  Returns the new (nu, fill).
+    """
+    L = LANES
+    alive, n_rows = lay[ALIVE], W.shape[1] // L
+    z_out, met_out, code_out, tfail_out = out
+    for p in range(L):
+        e = idx[u, p]
+        if e < 0:
+            continue
+        if W[u, alive * L + p] > 0.0:
+            for r in range(n_rows):
+                Wn[nu, r * L + fill] = W[u, r * L + p]
+            idxn[nu, fill] = e
+            usn[nu] = s
+            fill += 1
+            if fill == L:
+                nu, fill = nu + 1, 0
+        else:
+            store_lane(lay, W[u], p, s, e, z_out, met_out, code_out, tfail_out)
+    return nu, fill
 
 
 @njit(inline="always")
@@ -469,7 +482,6 @@ def merge_group(lay, state, sched, U, best, out):
     shrank, else 0.
     """
     W, Wn, idx, idxn, us, usn, n_alive = state
-    z_out, met_out, code_out, tfail_out = out
     L = LANES
     status, step = sched[2 : 2 + U], sched[2 + U : 2 + 2 * U]
     alive, n_rows = lay[ALIVE], W.shape[1] // L
@@ -486,21 +498,9 @@ def merge_group(lay, state, sched, U, best, out):
         return members[0], 0
     nu, fill = 0, 0
     for i in range(m):
-        u = members[i]
-        for p in range(L):
-            e = idx[u, p]
-            if e < 0:
-                continue
-            if W[u, alive * L + p] > 0.0:
-                for r in range(n_rows):
-                    Wn[nu, r * L + fill] = W[u, r * L + p]
-                idxn[nu, fill] = e
-                fill += 1
-                if fill == L:
-                    n_alive[members[nu]] = L
-                    nu, fill = nu + 1, 0
-            else:
-                store_lane(lay, W[u], p, s, e, z_out, met_out, code_out, tfail_out)
+        nu, fill = _pack_lanes(lay, W, members[i], s, idx, Wn, idxn, usn, nu, fill, out)
+    for i in range(nu):
+        n_alive[members[i]] = L
     if fill > 0:
         _pad(Wn, idxn, nu, fill, alive, n_rows)
         n_alive[members[nu]] = fill
