@@ -71,6 +71,7 @@ def gain_mix(plant, count: int, stable_fraction: float = 0.5, seed: int = 0) -> 
 
 
 def _stored_gains(name: str) -> np.ndarray:
+    """Gains (P, n_var) stored as package data in ``smctune/analysis/data/name`` (CSV)."""
     path = resources.files("smctune.analysis") / "data" / name
     with resources.as_file(path) as p:
         return pd.read_csv(p).to_numpy(dtype=float)

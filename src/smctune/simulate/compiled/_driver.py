@@ -84,7 +84,7 @@ def plan_units(P: int, S: int):
 REBALANCE = 16 * EPOCH
 
 
-def _run_spans(run, pool, U, threads, n_steps, compact) -> int:
+def _share_units(run, pool, U, threads, n_steps, compact) -> int:
     """Run the units over the horizon; returns the number of compactions.
 
     On one thread or without compaction, one call runs every unit over the
@@ -232,7 +232,7 @@ def simulate(
         )  # fmt: skip
 
     with ThreadPoolExecutor(threads - 1 or 1) as pool:  # helpers: this thread works too
-        compactions = _run_spans(run, pool, units[0].size, threads, N, compact)
+        compactions = _share_units(run, pool, units[0].size, threads, N, compact)
     if stats is not None:
         stats.update(units=int(units[0].size), compactions=int(compactions))
 

@@ -473,8 +473,9 @@ def merge_group(lay, state, sched, U, best, out):
     out and its survivors, in unit then lane order, fill as few of its units
     as possible (the lowest-numbered ones; the rest are done), as
     :func:`compact_units` packs a scenario.  Lanes never interact, so which
-    units meet here does not change any result.  Compiled once for every
-    kernel, not inlined (the layout is an argument).
+    units meet here does not change any result.  Not inlined into the
+    kernel, to keep its body out of the stage code; the kernel passes its
+    layout as a constant, so each layout still compiles its own copy.
 
     Returns
     -------
