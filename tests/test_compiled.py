@@ -504,23 +504,6 @@ def test_a_plant_defined_outside_the_package_gets_its_own_kernel():
     assert ok.any()
 
 
-def test_the_kernels_metric_rows_are_named_in_the_order_they_are_computed():
-    """The kernel's metric rows by name: the effort rows are effort_step's, in its order, and
-    every row feeds a metric of objectives (the driver turns rows into metrics by name)."""
-    import inspect
-
-    from smctune import objectives as obj
-    from smctune.simulate.compiled._layout import METRIC_ROWS, N_EFFORT_ROWS, N_METRICS_EXTRA
-
-    first = list(inspect.signature(obj.effort_step).parameters)[:N_EFFORT_ROWS]
-    assert list(METRIC_ROWS[:N_EFFORT_ROWS]) == first
-    assert len(METRIC_ROWS) == N_METRICS_EXTRA == len(set(METRIC_ROWS))
-    # A row is a metric of the same name, or what one is computed from.
-    from_rows = {"late_tv_u": "chatter_u", "last_out": "settling_time"}
-    metrics = set(obj.EFFORT_METRICS) | set(obj.RESULT_METRICS)
-    assert {from_rows.get(r, r) for r in METRIC_ROWS} <= metrics
-
-
 def test_each_kernels_stage_functions_are_compiled_under_its_own_module():
     """Two kernels' closures of _loop must not share compiled names (numba names code by module,
     qualified name, types and a per-process counter that a cached kernel brings along): with a

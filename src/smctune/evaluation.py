@@ -118,7 +118,7 @@ def make_setup(cfg: Config, engine: str | None = None) -> Setup:
         coordinate=tuple(float(sc.limits.get(c, math.inf)) for c in plant.coordinate_names),
         diverge_limit=sc.diverge_limit,
         settle_band=sc.settle_band,
-        settle_after=cfg.constraints.settling_time_max,
+        settling_time_max=cfg.constraints.settling_time_max,
     )
     return Setup(
         plant=plant,

@@ -30,19 +30,18 @@ that of the earliest failure.  The constraints of the search
 
 from __future__ import annotations
 
+import hashlib
+import linecache
+import re
+from collections.abc import Callable
+from typing import NamedTuple
+
 import numpy as np
 
 from smctune import status as st
 
-EFFORT_METRICS = ("itau", "umax", "tv_u", "energy_u", "chatter_u", "udot_max")
-RESULT_METRICS = ("settling_time", "final_error", "late_peak")
 CONSTRAINTS = ("g_itau", "g_umax", "g_final", "g_settle", "g_zero", "g_stability")
 SOFT = len(CONSTRAINTS) - 1  # constraints on survivors, each squashed below 1 / SOFT
-
-
-def metric_names(coordinates) -> list[str]:
-    """Per-element metric names for coordinate names, objectives (ITAE) first."""
-    return [f"itae_{c}" for c in coordinates] + [*EFFORT_METRICS, *RESULT_METRICS]
 
 
 def trapezoid(acc, hdt, t0, t1, v0, v1):
@@ -54,45 +53,103 @@ def trapezoid(acc, hdt, t0, t1, v0, v1):
     return acc + hdt * (t0 * v0 + t1 * v1)
 
 
-def effort_step(itau, umax, tv_u, energy_u, late_tv_u, udot_max, hdt, t0, t1, u0, u1, late, udot):
-    """The effort metrics after one step from (t0, u0) to (t1, u1).
-
-    ``late`` is 1.0 in the second half of the horizon, else 0.0 (``late_tv_u``
-    accumulates only there); ``udot`` is u' at t0.  Plain arithmetic on arrays
-    or floats, in the same order in both engines (the compiled one compiles
-    this very function, so it may call no other Python function).
-    """
-    a0, a1 = abs(u0), abs(u1)
-    du = abs(u1 - u0)
-    return (
-        itau + hdt * (t0 * a0 + t1 * a1),  # the trapezoid of t |u|, as trapezoid() writes it
-        np.maximum(np.maximum(umax, a0), a1),  # a0 too: an algebraic law's u(0) counts
-        tv_u + du,
-        energy_u + hdt * (u0 * u0 + u1 * u1),
-        late_tv_u + late * du,
-        np.maximum(udot_max, abs(udot)),
-    )
-
-
 def late_start(n_steps: int, dt: float) -> float:
     """The start of the horizon's second half (s): steps from here count in ``chatter_u``."""
     return 0.5 * n_steps * dt
 
 
-def settle_deadline(settle_after: float | None, n_steps: int, dt: float) -> float:
+def chatter(late_tv: np.ndarray, n_steps: int, dt: float) -> np.ndarray:
+    """``chatter_u`` (u's unit per second) from the second half's total variation."""
+    return late_tv / (n_steps * dt - late_start(n_steps, dt))
+
+
+class Effort(NamedTuple):
+    """One effort metric: a row that both engines update at every step, and its column.
+
+    ``update`` is a Python expression of the new row value from the old one,
+    ``acc``, and the step's ``hdt`` = (t1 - t0) / 2, ``t0``, ``t1`` (s), ``u0``,
+    ``u1`` (the u the actuator delivers at t0 and t1), ``a0``, ``a1`` (their
+    magnitudes), ``du`` = abs(u1 - u0), ``late`` (1.0 in the horizon's second
+    half, else 0.0) and ``udot`` (u' at t0).  Plain arithmetic, ``abs`` and
+    ``np.maximum`` only: it runs on arrays in the reference engine and on one
+    lane's floats in the compiled one, in the same order.  ``finish`` makes the
+    archive's column from the row after the last step, ``finish(acc, n_steps,
+    dt)`` (None: the row is the column); ``needs_udot``: NaN for a law that
+    defines no u'.
+    """
+
+    name: str
+    update: str
+    finish: Callable | None = None
+    needs_udot: bool = False
+
+
+# The effort metrics, in the archive's column order.  Adding one is a row here: both engines,
+# the kernel's layout and metric_names() read this table.
+EFFORT = (
+    Effort("itau", "acc + hdt * (t0 * a0 + t1 * a1)"),  # the trapezoid of t |u|, as trapezoid()
+    Effort("umax", "np.maximum(np.maximum(acc, a0), a1)"),  # a0 too: an algebraic law's u(0)
+    Effort("tv_u", "acc + du"),
+    Effort("energy_u", "acc + hdt * (u0 * u0 + u1 * u1)"),
+    Effort("chatter_u", "acc + late * du", finish=chatter),  # the second half's variation
+    Effort("udot_max", "np.maximum(acc, abs(udot))", needs_udot=True),
+)
+EFFORT_METRICS = tuple(e.name for e in EFFORT)
+RESULT_METRICS = ("settling_time", "final_error", "late_peak")
+
+
+def metric_names(coordinates) -> list[str]:
+    """Per-element metric names for coordinate names, objectives (ITAE) first."""
+    return [f"itae_{c}" for c in coordinates] + [*EFFORT_METRICS, *RESULT_METRICS]
+
+
+def make_effort_step(efforts: tuple[Effort, ...]) -> Callable:
+    """``effort_step(acc, hdt, t0, t1, u0, u1, late, udot)``: the rows ``acc`` after one step.
+
+    ``acc`` and the result are tuples with one value (or array) per row of
+    ``efforts``.  The function is written from the table's expressions, so that
+    the compiled engine compiles the very code the reference runs; its source
+    is registered with ``linecache``, which lets ``inspect.getsource`` (the
+    kernel's cache key) read it.
+    """
+    updates = [re.sub(r"\bacc\b", f"acc[{i}]", e.update) for i, e in enumerate(efforts)]
+    rows = "".join(f"        {update},\n" for update in updates)
+    source = (
+        "def effort_step(acc, hdt, t0, t1, u0, u1, late, udot):\n"
+        "    a0, a1 = abs(u0), abs(u1)\n"
+        "    du = abs(u1 - u0)\n"
+        f"    return (\n{rows}    )\n"
+    )
+    name = f"<smctune.objectives.effort_step {hashlib.sha256(source.encode()).hexdigest()[:16]}>"
+    linecache.cache[name] = (len(source), None, source.splitlines(True), name)
+    namespace = {"np": np, "__name__": __name__}
+    exec(compile(source, name, "exec"), namespace)  # noqa: S102 - the table's own expressions
+    return namespace["effort_step"]
+
+
+effort_step = make_effort_step(EFFORT)
+
+
+def effort_columns(rows, n_steps: int, dt: float, has_udot: bool) -> dict[str, np.ndarray]:
+    """The effort metrics' columns from their rows after the last step (one array per row)."""
+    columns = {}
+    for effort, acc in zip(EFFORT, rows, strict=True):
+        value = acc if effort.finish is None else effort.finish(acc, n_steps, dt)
+        if effort.needs_udot and not has_udot:
+            value = np.full(np.shape(acc), np.nan)
+        columns[effort.name] = value
+    return columns
+
+
+def settle_deadline(settling_time_max: float | None, n_steps: int, dt: float) -> float:
     """The time (s) after which ``late_peak`` is taken: the deadline, else T / 2.
 
     A deadline at or beyond the horizon T leaves only the last grid time: a
     design is then settled when it is inside the band at T.
     """
-    if settle_after is None:
+    if settling_time_max is None:
         return late_start(n_steps, dt)
-    return min(float(settle_after), (n_steps - 1) * dt)
-
-
-def chatter(late_tv: np.ndarray, n_steps: int, dt: float) -> np.ndarray:
-    """``chatter_u`` (u's unit per second) from the second half's total variation."""
-    return late_tv / (n_steps * dt - late_start(n_steps, dt))
+    return min(float(settling_time_max), (n_steps - 1) * dt)
 
 
 def settling_times(last_out: np.ndarray, n_steps: int, dt: float, status: np.ndarray):

@@ -64,9 +64,15 @@ class Loop:
     """
 
     def __init__(
-        self, plant: Plant, controller: Controller, gains, params, options, derived=None,
+        self,
+        plant: Plant,
+        controller: Controller,
+        gains,
+        params,
+        options,
+        derived=None,
         mismatch=False,
-    ):  # fmt: skip
+    ):
         self.plant, self.params, self.options = plant, params, options
         self.mismatch = bool(mismatch)
         self.n = plant.n

@@ -91,8 +91,10 @@ def simulate(
 
     derived = None
     if controller.derived_names(n):  # once per candidate, not per (candidate, scenario)
-        derived = {k: np.asarray(v, float)[cand]
-                   for k, v in controller.derive(gains, *linearise(plant)).items()}  # fmt: skip
+        derived = {
+            k: np.asarray(v, float)[cand]
+            for k, v in controller.derive(gains, *linearise(plant)).items()
+        }
     params = stack_params(scenarios.params, scen)
     loop = Loop(
         plant, controller, gains[cand], params, options, derived, scenarios.two_models(plant.params)
@@ -111,11 +113,11 @@ def simulate(
 
     names = obj.metric_names(plant.coordinate_names)
     itae = np.zeros((E, n))
-    effort = [np.zeros(E) for _ in range(6)]  # itau, umax, tv, energy, late tv, max |u'|
+    effort = [np.zeros(E) for _ in obj.EFFORT]  # the rows of objectives.EFFORT
     late0 = obj.late_start(N, dt)
     err0 = np.abs(z[:, 0 : 2 * n : 2])
     last_out = np.where((err0 > limits.settle_band).any(axis=1), 0.0, -1.0)
-    settle_after = obj.settle_deadline(limits.settle_after, N, dt)
+    settling_time_max = obj.settle_deadline(limits.settling_time_max, N, dt)
     late_peak = np.zeros(E)
     code = np.zeros(E, dtype=np.int8)
     t_fail = np.full(E, np.nan)
@@ -182,11 +184,11 @@ def simulate(
         ud = udot[good] if la.law.HAS_UDOT else 0.0
         sat = options.saturation  # the effort metrics are of the u the actuator delivers
         ua_old, ua_new = saturate(u_old, sat), saturate(u_n, sat)
-        new = obj.effort_step(*(e[ia] for e in effort), hdt, t, t1, ua_old, ua_new, late, ud)
+        new = obj.effort_step(tuple(e[ia] for e in effort), hdt, t, t1, ua_old, ua_new, late, ud)
         for e, v in zip(effort, new, strict=True):
             e[ia] = v
         last_out[ia] = np.where((e_new > limits.settle_band).any(axis=1), t1, last_out[ia])
-        if t1 > settle_after:
+        if t1 > settling_time_max:
             late_peak[ia] = np.maximum(late_peak[ia], e_new.max(axis=1))
         z[ia] = zn
         u_all[ia] = u_n
@@ -207,13 +209,10 @@ def simulate(
 
     settling = obj.settling_times(last_out, N, dt, code)
     final_error = obj.final_errors(z[:, 0 : 2 * n : 2])
-    itau, umax, tv_u, energy, late_tv, udot_max = effort
-    if not loop.law.HAS_UDOT:
-        udot_max = np.full(E, np.nan)
-    columns = [itae[:, i] for i in range(n)]
-    columns += [itau, umax, tv_u, energy, obj.chatter(late_tv, N, dt), udot_max]
-    columns += [settling, final_error, late_peak]
-    metrics = {name: col.reshape(P, S) for name, col in zip(names, columns, strict=True)}
+    columns = {f"itae_{c}": itae[:, i] for i, c in enumerate(plant.coordinate_names)}
+    columns |= obj.effort_columns(effort, N, dt, loop.law.HAS_UDOT)
+    columns |= {"settling_time": settling, "final_error": final_error, "late_peak": late_peak}
+    metrics = {name: columns[name].reshape(P, S) for name in names}
     result = SimResult(metrics=metrics, status=code.reshape(P, S), t_fail=t_fail.reshape(P, S))
     if record:
         result.trajectory = {

@@ -60,14 +60,14 @@ class Limits:
         (status ``angle`` for angles, ``rail`` for positions); inf for none.
     diverge_limit : any abs(x_j) or abs(u) beyond this counts as divergence.
     settle_band : rad or m; settled once every coordinate stays inside.
-    settle_after : s, the settling deadline: the metric ``late_peak`` is the
+    settling_time_max : s, the settling deadline: the metric ``late_peak`` is the
         largest |position| after it (after T / 2 when None).
     """
 
     coordinate: tuple[float, ...]
     diverge_limit: float = 1e6
     settle_band: float = 0.02
-    settle_after: float | None = None
+    settling_time_max: float | None = None
 
     @classmethod
     def of(cls, plant, **overrides) -> Limits:

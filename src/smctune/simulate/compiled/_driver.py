@@ -236,7 +236,7 @@ def simulate(
     lim_rail = np.where(units == "m", lim, np.inf)
     outside = (np.abs(x0[:, 0 : 2 * n : 2]) > limits.settle_band).any(axis=1)
     last_out0 = np.where(outside, 0.0, -1.0)  # (S,)
-    settle_after = float(obj.settle_deadline(limits.settle_after, N, dt))
+    settling_time_max = float(obj.settle_deadline(limits.settling_time_max, N, dt))
 
     z_out = np.empty((S, nz, P))
     met = np.empty((S, n + N_METRICS_EXTRA, P))
@@ -246,14 +246,21 @@ def simulate(
     traj = np.full((S, P, N + 1, nz + n_sig) if record else (0, 0, 0, 0), np.nan)
     compact = bool(compact) and not record  # recording follows each lane in place
     law = Law(
-        options.measurement == "measured", float(options.singular_tol),
-        float(options.saturation), float(options.rate_limit), int(options.period_steps),
+        options.measurement == "measured",
+        float(options.singular_tol),
+        float(options.saturation),
+        float(options.rate_limit),
+        int(options.period_steps),
         int(options.delay),
-    )  # fmt: skip
+    )
     checks = KernelLimits(
-        lim_angle, lim_rail, float(limits.diverge_limit), float(limits.settle_band),
-        settle_after, last_out0,
-    )  # fmt: skip
+        lim_angle,
+        lim_rail,
+        float(limits.diverge_limit),
+        float(limits.settle_band),
+        settling_time_max,
+        last_out0,
+    )
     inputs = Inputs(x0, cst, D, NU, lanes)
     units = plan_units(P, S)
     n_units = units.scenario.size
@@ -262,8 +269,23 @@ def simulate(
     out = Outputs(z_out, met, code, t_fail)
 
     def run(U, k0, k1, sched):
-        return kernel.run(units, state, U, k0, k1, sched, inputs, float(dt), int(N), law, checks,
-                          compact, bool(record), traj, out)  # fmt: skip
+        return kernel.run(
+            units,
+            state,
+            U,
+            k0,
+            k1,
+            sched,
+            inputs,
+            float(dt),
+            int(N),
+            law,
+            checks,
+            compact,
+            bool(record),
+            traj,
+            out,
+        )
 
     with ThreadPoolExecutor(threads - 1 or 1) as pool:  # helpers: this thread works too
         compactions = first_call_locked(
@@ -275,13 +297,11 @@ def simulate(
     code = code.T.copy()
     itae = {f"itae_{c}": met[:, i].T for i, c in enumerate(plant.coordinate_names)}
     row = {name: met[:, n + r].T for r, name in enumerate(METRIC_ROWS)}
-    if not kernel.HAS_UDOT:
-        row["udot_max"] = np.full((P, S), np.nan)
     final = np.moveaxis(z_out[:, 0 : 2 * n : 2], 1, -1)
+    effort = [row[name] for name in obj.EFFORT_METRICS]
     computed = {
         **itae,
-        **{name: row[name] for name in ("itau", "umax", "tv_u", "energy_u", "udot_max")},
-        "chatter_u": obj.chatter(row["late_tv_u"], N, dt),
+        **obj.effort_columns(effort, N, dt, kernel.HAS_UDOT),
         "settling_time": obj.settling_times(row["last_out"], N, dt, code),
         "final_error": obj.final_errors(final).T,
         "late_peak": row["late_peak"],

@@ -74,7 +74,7 @@ class KernelLimits(NamedTuple):
 
     lim_angle, lim_rail (n,) the limits of angles and of rails (inf for the
     other coordinates); diverge_limit the divergence bound; band the settling
-    band (rad or m); settle_after the deadline (s) after which the largest
+    band (rad or m); settling_time_max the deadline (s) after which the largest
     |position| is kept; last_out0 (S,) each scenario's initial settling mark.
     """
 
@@ -82,7 +82,7 @@ class KernelLimits(NamedTuple):
     lim_rail: np.ndarray
     diverge_limit: float
     band: float
-    settle_after: float
+    settling_time_max: float
     last_out0: np.ndarray
 
 

@@ -10,20 +10,46 @@ many separate arrays.
 
 from __future__ import annotations
 
+from smctune import objectives
+
 # Lanes per work unit: a multiple of the 8 doubles of a 512-bit vector.
 # 32 keeps a unit (~60 rows) inside L1 and wastes little on padding.
 LANES = 32
 
 # Positions in a layout tuple (:func:`make_layout`).
-(ZA, ZS, KA, ROK, LIM_A, LIM_R, ALIVE, CODE, T_FAIL, FLAGS, MET, LANE_CONST, SCRATCH, TOTAL,
- N_COORD, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT, UH, RH) = range(25)  # fmt: skip
-# The metric rows after the n ITAE rows, in order: the effort metrics as
-# objectives.effort_step returns them (ITAU, max |u|, total variation of u, energy of u,
-# total variation in the horizon's second half, max |u'|), then the last time outside the
-# band and the largest |position| after the settling deadline.
-METRIC_ROWS = ("itau", "umax", "tv_u", "energy_u", "late_tv_u", "udot_max", "last_out", "late_peak")
+(
+    ZA,
+    ZS,
+    KA,
+    ROK,
+    LIM_A,
+    LIM_R,
+    ALIVE,
+    CODE,
+    T_FAIL,
+    FLAGS,
+    MET,
+    LANE_CONST,
+    SCRATCH,
+    TOTAL,
+    N_COORD,
+    NZ,
+    U_ROW,
+    N_LANE,
+    TIME,
+    N_RATES,
+    SIG,
+    N_SIG,
+    UDOT,
+    UH,
+    RH,
+) = range(25)
+# The metric rows after the n ITAE rows, in order: the effort rows of objectives.EFFORT
+# (each named by the metric it finishes into), then the last time outside the band and the
+# largest |position| after the settling deadline.
+METRIC_ROWS = (*objectives.EFFORT_METRICS, "last_out", "late_peak")
 N_METRICS_EXTRA = len(METRIC_ROWS)
-N_EFFORT_ROWS = METRIC_ROWS.index("last_out")  # the rows effort_step updates
+N_EFFORT_ROWS = len(objectives.EFFORT)  # the rows effort_step updates
 LAST_OUT, LATE_PEAK = METRIC_ROWS.index("last_out"), METRIC_ROWS.index("late_peak")
 
 
@@ -47,7 +73,7 @@ def make_layout(
         failure time (s).
     flags : 5 work rows of the status check: 0.0/1.0 flags (diverged,
         angle, rail, outside the settling band), then the step's largest |position|.
-    met : n + 8 rows: ITAE (n), then the :data:`METRIC_ROWS`.
+    met : n + N_METRICS_EXTRA rows: ITAE (n), then the :data:`METRIC_ROWS`.
     sig, udot : the law's n_signals signals and u' at the step's start
         (written by its first stage).
     uh, rh : a sampled-data law's held u (1 row) and the rates of its
@@ -76,5 +102,30 @@ def make_layout(
     lane_const = rh + n_states
     scratch = lane_const + n_lane
     total = scratch + n_scratch
-    return (za, zs, ka, rok, lim_a, lim_r, alive, code, t_fail, flags, met, lane_const, scratch,
-            total, n, nz, u_row, n_lane, time, n_rates, sig, n_signals, udot, uh, rh)  # fmt: skip
+    return (
+        za,
+        zs,
+        ka,
+        rok,
+        lim_a,
+        lim_r,
+        alive,
+        code,
+        t_fail,
+        flags,
+        met,
+        lane_const,
+        scratch,
+        total,
+        n,
+        nz,
+        u_row,
+        n_lane,
+        time,
+        n_rates,
+        sig,
+        n_signals,
+        udot,
+        uh,
+        rh,
+    )

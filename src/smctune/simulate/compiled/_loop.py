@@ -76,6 +76,22 @@ trapezoid = njit(inline="always")(objectives.trapezoid)
 effort_step = njit(inline="always")(objectives.effort_step)
 
 
+def _row_reader(count: int):
+    """``rows(w, first, L)``: ``count`` values L apart from ``first``, as a tuple.
+
+    numba builds no tuple in a loop, so the reader is written for the table's
+    row count (:data:`N_EFFORT_ROWS`): one lane's effort rows, as effort_step takes them.
+    """
+    reads = "".join(f"w[first + {r} * L], " for r in range(count))
+    source = f"def rows(w, first, L):\n    return ({reads})\n"
+    namespace: dict = {}
+    exec(compile(source, f"<effort rows {count}>", "exec"), namespace)  # noqa: S102
+    return namespace["rows"]
+
+
+effort_rows = njit(inline="always")(_row_reader(N_EFFORT_ROWS))
+
+
 @njit(inline="always")
 def rk4_store(w, j, p, kj, za, zs, ka, first, wk, h, final):
     """Fold stage rate kj of state row j, lane p into the RK4 sums.
@@ -107,7 +123,7 @@ def _copy_row(dst, src):
 
 
 @njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, usat):
+def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settling_time_max, usat):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
 
     The effort metrics are of the u the actuator delivers, sat(u) within ``usat``.
@@ -145,13 +161,17 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, us
             w[peak + p] = q if q > w[peak + p] else w[peak + p]
     n_alive = 0
     m = met + n * L  # the effort metrics' rows, the last time outside the band, the late peak
-    due = t1 > settle_after
+    due = t1 > settling_time_max
     for p in range(L):
-        c = 2.0 if not (w[rok + p] > 0.0) else (
-            1.0 if w[f_bad + p] > 0.0 else (
-                3.0 if w[f_ang + p] > 0.0 else (4.0 if w[f_rail + p] > 0.0 else 0.0)
+        c = (
+            2.0
+            if not (w[rok + p] > 0.0)
+            else (
+                1.0
+                if w[f_bad + p] > 0.0
+                else (3.0 if w[f_ang + p] > 0.0 else (4.0 if w[f_rail + p] > 0.0 else 0.0))
             )
-        )  # fmt: skip
+        )
         was = w[alive + p] > 0.0
         fails = was & (c != 0.0)
         w[code + p] = c if fails else w[code + p]
@@ -159,13 +179,9 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, us
         good = was & (c == 0.0)
         w[alive + p] = 1.0 if good else 0.0
         n_alive += 1 if good else 0
-        old = (w[m + p], w[m + L + p], w[m + 2 * L + p], w[m + 3 * L + p], w[m + 4 * L + p],
-               w[m + 5 * L + p])  # fmt: skip
-        new = effort_step(
-            old[0], old[1], old[2], old[3], old[4], old[5], hdt, t, t1,
-            saturate(w[za + u_row + p], usat), saturate(w[zs + u_row + p], usat), late,
-            w[udot + p],
-        )  # fmt: skip
+        old = effort_rows(w, m + p, L)
+        u0, u1 = saturate(w[za + u_row + p], usat), saturate(w[zs + u_row + p], usat)
+        new = effort_step(old, hdt, t, t1, u0, u1, late, w[udot + p])
         for r in range(N_EFFORT_ROWS):
             w[m + r * L + p] = new[r] if good else old[r]
         last = w[m + LAST_OUT * L + p]
@@ -220,8 +236,7 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
 
 
 @njit(inline="always")
-def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj,
-              idx):  # fmt: skip
+def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx):
     """Integrate a unit over steps [k0, k1); stops early once no lane is alive.
 
     A sampled-data law (``period`` > 0 steps) is evaluated at the sampling
@@ -257,7 +272,11 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
     cst, D, NU = inputs.cst, inputs.D, inputs.NU
     cst_s = cst[s]
     measured, tol, usat, rlim, period, delay = law
-    diverge_limit, band, settle_after = limits.diverge_limit, limits.band, limits.settle_after
+    diverge_limit, band, settling_time_max = (
+        limits.diverge_limit,
+        limits.band,
+        limits.settling_time_max,
+    )
     hdt = 0.5 * dt
     dt6 = dt / 6.0
     held = period > 0
@@ -286,8 +305,24 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
             # shares the first stage's compiled rhs instead of compiling one of its own.
             # first and final stay literals: each (first, final) pair is compiled apart, with
             # its dead branches gone (as values, the kernel ran 50 % longer).
-            rhs(w, True, 1.0, 0.0, False, t, D[s, 2 * k], nu, cst_s, measured, tol, usat, rlim,
-                not held, delayed, nl)  # fmt: skip
+            rhs(
+                w,
+                True,
+                1.0,
+                0.0,
+                False,
+                t,
+                D[s, 2 * k],
+                nu,
+                cst_s,
+                measured,
+                tol,
+                usat,
+                rlim,
+                not held,
+                delayed,
+                nl,
+            )
             if delayed:
                 _send_finish(lay, w)
             if lay[U_ROW] >= lay[N_RATES]:  # a computed u: held from t on
@@ -295,20 +330,71 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
         # RK4 with the reference's stage times and operation order.
         _copy_rows(w, zs, za, lay[NZ])
         d1, d2, d3 = D[s, 2 * k], D[s, 2 * k + 1], D[s, 2 * k + 2]
-        rhs(w, True, 1.0, hdt, False, t, d1, nu, cst_s, measured, tol, usat, rlim, held,
-            delayed, nl)  # fmt: skip
-        rhs(w, False, 2.0, hdt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
-            delayed, nl)  # fmt: skip
-        rhs(w, False, 2.0, dt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
-            delayed, nl)  # fmt: skip
-        rhs(w, False, 1.0, dt6, True, t + dt, d3, nu, cst_s, measured, tol, usat, rlim, held,
-            delayed, nl)  # fmt: skip
+        rhs(
+            w, True, 1.0, hdt, False, t, d1, nu, cst_s, measured, tol, usat, rlim, held, delayed, nl
+        )
+        rhs(
+            w,
+            False,
+            2.0,
+            hdt,
+            False,
+            t + hdt,
+            d2,
+            nu,
+            cst_s,
+            measured,
+            tol,
+            usat,
+            rlim,
+            held,
+            delayed,
+            nl,
+        )
+        rhs(
+            w,
+            False,
+            2.0,
+            dt,
+            False,
+            t + hdt,
+            d2,
+            nu,
+            cst_s,
+            measured,
+            tol,
+            usat,
+            rlim,
+            held,
+            delayed,
+            nl,
+        )
+        rhs(
+            w,
+            False,
+            1.0,
+            dt6,
+            True,
+            t + dt,
+            d3,
+            nu,
+            cst_s,
+            measured,
+            tol,
+            usat,
+            rlim,
+            held,
+            delayed,
+            nl,
+        )
         # u at t + dt as the next step's first stage sees it: with its sample of the noise.
         output(w, t1, NU[s, k + 1] if noisy else nu, cst_s, held, nl)
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
-        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, usat)
+        n_alive = _finish_step(
+            lay, w, t, t1, hdt, late, diverge_limit, band, settling_time_max, usat
+        )
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
@@ -465,8 +551,9 @@ def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, co
         if fill > 0 and usn[nu] != s:
             _pad(Wn, idxn, nu, fill, alive, n_rows)
             nu, fill = nu + 1, 0
-        nu, fill = _pack_lanes(lay, W, u, s, idx, Wn, idxn, usn, nu, fill,
-                               (z_out, met_out, code_out, tfail_out))  # fmt: skip
+        nu, fill = _pack_lanes(
+            lay, W, u, s, idx, Wn, idxn, usn, nu, fill, (z_out, met_out, code_out, tfail_out)
+        )
     if fill > 0:
         _pad(Wn, idxn, nu, fill, alive, n_rows)
         nu += 1
@@ -523,8 +610,15 @@ def new_state(lay, U: int, compact: bool, delay: int = 0) -> State:
     W = np.zeros((U, (lay[TOTAL] + delay) * LANES))
     Wn = np.empty((U if compact else 1, W.shape[1]))
     idx = np.empty((U, LANES), dtype=np.int64)
-    return State(W, Wn, idx, np.empty_like(idx), np.zeros(U, np.int64), np.zeros(U, np.int64),
-                 np.zeros(U, np.int64))  # fmt: skip
+    return State(
+        W,
+        Wn,
+        idx,
+        np.empty_like(idx),
+        np.zeros(U, np.int64),
+        np.zeros(U, np.int64),
+        np.zeros(U, np.int64),
+    )
 
 
 @njit(inline="always")
@@ -634,8 +728,24 @@ def _take(merge, state, sched, U, out):
 
 
 @njit(inline="always")
-def _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, dt, n_steps, law,
-                limits, record, traj, out):  # fmt: skip
+def _run_shared(
+    integrate,
+    merge,
+    start,
+    store,
+    units,
+    state,
+    U,
+    sched,
+    inputs,
+    dt,
+    n_steps,
+    law,
+    limits,
+    record,
+    traj,
+    out,
+):
     """One thread's share of units [0, U): take a unit, integrate it one span, give it back.
 
     Every call on the same ``sched`` (:data:`READY` ...) runs this loop side
@@ -683,8 +793,30 @@ def _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, 
 
 
 @njit(inline="always")
-def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k0, k1,
-              sched, inputs, dt, n_steps, law, limits, compact, record, traj, out):  # fmt: skip
+def run_units(
+    rhs,
+    integrate,
+    start,
+    store,
+    pack,
+    merge,
+    lay,
+    units,
+    state,
+    U,
+    k0,
+    k1,
+    sched,
+    inputs,
+    dt,
+    n_steps,
+    law,
+    limits,
+    compact,
+    record,
+    traj,
+    out,
+):
     """Integrate work units [0, U) of ``state`` over steps [k0, k1).
 
     ``state``: the work arrays (:func:`new_state`).  At k0 = 0 the units are
@@ -717,8 +849,24 @@ def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k
     compactions made.
     """
     if sched.shape[0] > 0:
-        shrank = _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, dt,
-                             n_steps, law, limits, record, traj, out)  # fmt: skip
+        shrank = _run_shared(
+            integrate,
+            merge,
+            start,
+            store,
+            units,
+            state,
+            U,
+            sched,
+            inputs,
+            dt,
+            n_steps,
+            law,
+            limits,
+            record,
+            traj,
+            out,
+        )
         return 0, shrank
     measured, tol, usat, rlim, period, delay = law
     W_all, Wn, idx, idxn, us, usn, n_alive = state
@@ -753,8 +901,24 @@ def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k
                 s = us[u]
                 _copy_rows(w, zs, za, lay[NZ])
                 nu = NU[s, n_steps] if noisy else NU[0, 0]
-                rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
-                    measured, tol, usat, rlim, period > 0, delay > 0, idx[u].shape[0])  # fmt: skip
+                rhs(
+                    w,
+                    True,
+                    1.0,
+                    0.0,
+                    False,
+                    n_steps * dt,
+                    D[s, 2 * n_steps],
+                    nu,
+                    cst[s],
+                    measured,
+                    tol,
+                    usat,
+                    rlim,
+                    period > 0,
+                    delay > 0,
+                    idx[u].shape[0],
+                )
                 _record_signals(lay, w, s, n_steps, traj, idx[u])
         for u in range(n_units):
             store(W[u], idx[u], us[u], out)
@@ -802,8 +966,9 @@ def time_loop(lay: tuple, rhs, output, module: str) -> tuple:
     """
 
     def integrate(w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx):
-        return step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record,
-                         traj, idx)  # fmt: skip
+        return step_unit(
+            rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx
+        )
 
     def start(w, idx_u, s, lo, m, inputs, limits, record, traj):
         _start_unit(output, lay, w, idx_u, s, lo, m, inputs, limits, record, traj)
@@ -813,8 +978,9 @@ def time_loop(lay: tuple, rhs, output, module: str) -> tuple:
 
     def pack(W, Wn, idx, idxn, us, usn, n_alive, U, out):
         z_out, met_out, code_out, tfail_out = out
-        return compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out,
-                             code_out, tfail_out)  # fmt: skip
+        return compact_units(
+            lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
+        )
 
     def merge(state, sched, U, best, out):
         return merge_group(lay, state, sched, U, best, out)

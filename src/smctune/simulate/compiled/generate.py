@@ -154,8 +154,9 @@ class _PairKernel:
         self.states = list(self.sig.states.values())
         algebraic = controller.control_state is None
         self.U = _sym("U") if algebraic else self.sig.states[controller.control_state]
-        self.u_row = 2 * n + (len(self.states) if algebraic else
-                              controller.states.index(controller.control_state))  # fmt: skip
+        self.u_row = 2 * n + (
+            len(self.states) if algebraic else controller.states.index(controller.control_state)
+        )
         self.AS = [_sym(f"AS{i}") for i in range(n)]  # seen accelerations
         self.AT = [_sym(f"AT{i}") for i in range(n)]  # true ones, with d
         self.D = [_sym(f"d{i}") for i in range(n)]
@@ -188,11 +189,17 @@ class _PairKernel:
         self.model_rename = measured | self.nominal
         self._smooth_signs()
         trig = [*self.trig, *(self.trig_m if mismatch else [])]
-        self.variables = [*dict.fromkeys([*X, *XM]), *self.AS, *(t.sin for t in trig),
-                          *(t.cos for t in trig), *self.smooth_symbols]  # fmt: skip
+        self.variables = [
+            *dict.fromkeys([*X, *XM]),
+            *self.AS,
+            *(t.sin for t in trig),
+            *(t.cos for t in trig),
+            *self.smooth_symbols,
+        ]
         self.lane_symbols = set(self.sig.gains.values()) | set(self.sig.init.values())
-        self.hoisted = Hoisted(set(self.params.values()) | set(self.nominal.values()),
-                               self.lane_symbols)  # fmt: skip
+        self.hoisted = Hoisted(
+            set(self.params.values()) | set(self.nominal.values()), self.lane_symbols
+        )
         self._values(solver)
         self._law_inputs()
         self.loops = self._loops()
@@ -342,8 +349,9 @@ class _PairKernel:
             pairs += [(ds, t.cos * rate), (dc, -t.sin * rate)]
             rates_of |= {t.sin: ds, t.cos: dc}
         for k, (sign, arg) in enumerate(self.smooth_model):  # tanh(a)' = (1 - tanh(a)^2) a'
-            rate = sum((sp.diff(arg, v) * rates_of[v] for v in arg.free_symbols & set(rates_of)),
-                       sp.S.Zero)  # fmt: skip
+            rate = sum(
+                (sp.diff(arg, v) * rates_of[v] for v in arg.free_symbols & set(rates_of)), sp.S.Zero
+            )
             dsign = _sym(f"DFS{k}")
             pairs.append((dsign, self.hoisted([(1 - sign * sign) * rate])[0]))
             rates_of[sign] = dsign
