@@ -17,33 +17,8 @@ from smctune import objectives
 LANES = 32
 
 # Positions in a layout tuple (:func:`make_layout`).
-(
-    ZA,
-    ZS,
-    KA,
-    ROK,
-    LIM_A,
-    LIM_R,
-    ALIVE,
-    CODE,
-    T_FAIL,
-    FLAGS,
-    MET,
-    LANE_CONST,
-    SCRATCH,
-    TOTAL,
-    N_COORD,
-    NZ,
-    U_ROW,
-    N_LANE,
-    TIME,
-    N_RATES,
-    SIG,
-    N_SIG,
-    UDOT,
-    UH,
-    RH,
-) = range(25)
+(ZA, ZS, KA, ROK, LIM_A, LIM_R, ALIVE, CODE, T_FAIL, FLAGS, MET, LANE_CONST, SCRATCH, TOTAL,
+ N_COORD, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT, UH, RH) = range(25)  # fmt: skip
 # The metric rows after the n ITAE rows, in order: the effort rows of objectives.EFFORT
 # (each named by the metric it finishes into), then the last time outside the band and the
 # largest |position| after the settling deadline.
@@ -102,30 +77,5 @@ def make_layout(
     lane_const = rh + n_states
     scratch = lane_const + n_lane
     total = scratch + n_scratch
-    return (
-        za,
-        zs,
-        ka,
-        rok,
-        lim_a,
-        lim_r,
-        alive,
-        code,
-        t_fail,
-        flags,
-        met,
-        lane_const,
-        scratch,
-        total,
-        n,
-        nz,
-        u_row,
-        n_lane,
-        time,
-        n_rates,
-        sig,
-        n_signals,
-        udot,
-        uh,
-        rh,
-    )
+    return (za, zs, ka, rok, lim_a, lim_r, alive, code, t_fail, flags, met, lane_const, scratch,
+            total, n, nz, u_row, n_lane, time, n_rates, sig, n_signals, udot, uh, rh)  # fmt: skip

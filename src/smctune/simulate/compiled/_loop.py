@@ -123,7 +123,7 @@ def _copy_row(dst, src):
 
 
 @njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settling_time_max, usat):
+def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
 
     The effort metrics are of the u the actuator delivers, sat(u) within ``usat``.
@@ -161,17 +161,13 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settling_time_ma
             w[peak + p] = q if q > w[peak + p] else w[peak + p]
     n_alive = 0
     m = met + n * L  # the effort metrics' rows, the last time outside the band, the late peak
-    due = t1 > settling_time_max
+    due = t1 > deadline
     for p in range(L):
-        c = (
-            2.0
-            if not (w[rok + p] > 0.0)
-            else (
-                1.0
-                if w[f_bad + p] > 0.0
-                else (3.0 if w[f_ang + p] > 0.0 else (4.0 if w[f_rail + p] > 0.0 else 0.0))
+        c = 2.0 if not (w[rok + p] > 0.0) else (
+            1.0 if w[f_bad + p] > 0.0 else (
+                3.0 if w[f_ang + p] > 0.0 else (4.0 if w[f_rail + p] > 0.0 else 0.0)
             )
-        )
+        )  # fmt: skip
         was = w[alive + p] > 0.0
         fails = was & (c != 0.0)
         w[code + p] = c if fails else w[code + p]
@@ -236,7 +232,8 @@ def init_unit(lay, w, idx, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0):
 
 
 @njit(inline="always")
-def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx):
+def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj,
+              idx):  # fmt: skip
     """Integrate a unit over steps [k0, k1); stops early once no lane is alive.
 
     A sampled-data law (``period`` > 0 steps) is evaluated at the sampling
@@ -272,11 +269,7 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
     cst, D, NU = inputs.cst, inputs.D, inputs.NU
     cst_s = cst[s]
     measured, tol, usat, rlim, period, delay = law
-    diverge_limit, band, settling_time_max = (
-        limits.diverge_limit,
-        limits.band,
-        limits.settling_time_max,
-    )
+    diverge_limit, band, deadline = limits.diverge_limit, limits.band, limits.settling_time_max
     hdt = 0.5 * dt
     dt6 = dt / 6.0
     held = period > 0
@@ -305,24 +298,8 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
             # shares the first stage's compiled rhs instead of compiling one of its own.
             # first and final stay literals: each (first, final) pair is compiled apart, with
             # its dead branches gone (as values, the kernel ran 50 % longer).
-            rhs(
-                w,
-                True,
-                1.0,
-                0.0,
-                False,
-                t,
-                D[s, 2 * k],
-                nu,
-                cst_s,
-                measured,
-                tol,
-                usat,
-                rlim,
-                not held,
-                delayed,
-                nl,
-            )
+            rhs(w, True, 1.0, 0.0, False, t, D[s, 2 * k], nu, cst_s, measured, tol, usat, rlim,
+                not held, delayed, nl)  # fmt: skip
             if delayed:
                 _send_finish(lay, w)
             if lay[U_ROW] >= lay[N_RATES]:  # a computed u: held from t on
@@ -330,71 +307,20 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
         # RK4 with the reference's stage times and operation order.
         _copy_rows(w, zs, za, lay[NZ])
         d1, d2, d3 = D[s, 2 * k], D[s, 2 * k + 1], D[s, 2 * k + 2]
-        rhs(
-            w, True, 1.0, hdt, False, t, d1, nu, cst_s, measured, tol, usat, rlim, held, delayed, nl
-        )
-        rhs(
-            w,
-            False,
-            2.0,
-            hdt,
-            False,
-            t + hdt,
-            d2,
-            nu,
-            cst_s,
-            measured,
-            tol,
-            usat,
-            rlim,
-            held,
-            delayed,
-            nl,
-        )
-        rhs(
-            w,
-            False,
-            2.0,
-            dt,
-            False,
-            t + hdt,
-            d2,
-            nu,
-            cst_s,
-            measured,
-            tol,
-            usat,
-            rlim,
-            held,
-            delayed,
-            nl,
-        )
-        rhs(
-            w,
-            False,
-            1.0,
-            dt6,
-            True,
-            t + dt,
-            d3,
-            nu,
-            cst_s,
-            measured,
-            tol,
-            usat,
-            rlim,
-            held,
-            delayed,
-            nl,
-        )
+        rhs(w, True, 1.0, hdt, False, t, d1, nu, cst_s, measured, tol, usat, rlim, held,
+            delayed, nl)  # fmt: skip
+        rhs(w, False, 2.0, hdt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
+            delayed, nl)  # fmt: skip
+        rhs(w, False, 2.0, dt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
+            delayed, nl)  # fmt: skip
+        rhs(w, False, 1.0, dt6, True, t + dt, d3, nu, cst_s, measured, tol, usat, rlim, held,
+            delayed, nl)  # fmt: skip
         # u at t + dt as the next step's first stage sees it: with its sample of the noise.
         output(w, t1, NU[s, k + 1] if noisy else nu, cst_s, held, nl)
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
-        n_alive = _finish_step(
-            lay, w, t, t1, hdt, late, diverge_limit, band, settling_time_max, usat
-        )
+        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat)
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
@@ -551,9 +477,8 @@ def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, co
         if fill > 0 and usn[nu] != s:
             _pad(Wn, idxn, nu, fill, alive, n_rows)
             nu, fill = nu + 1, 0
-        nu, fill = _pack_lanes(
-            lay, W, u, s, idx, Wn, idxn, usn, nu, fill, (z_out, met_out, code_out, tfail_out)
-        )
+        nu, fill = _pack_lanes(lay, W, u, s, idx, Wn, idxn, usn, nu, fill,
+                               (z_out, met_out, code_out, tfail_out))  # fmt: skip
     if fill > 0:
         _pad(Wn, idxn, nu, fill, alive, n_rows)
         nu += 1
@@ -610,15 +535,8 @@ def new_state(lay, U: int, compact: bool, delay: int = 0) -> State:
     W = np.zeros((U, (lay[TOTAL] + delay) * LANES))
     Wn = np.empty((U if compact else 1, W.shape[1]))
     idx = np.empty((U, LANES), dtype=np.int64)
-    return State(
-        W,
-        Wn,
-        idx,
-        np.empty_like(idx),
-        np.zeros(U, np.int64),
-        np.zeros(U, np.int64),
-        np.zeros(U, np.int64),
-    )
+    return State(W, Wn, idx, np.empty_like(idx), np.zeros(U, np.int64), np.zeros(U, np.int64),
+                 np.zeros(U, np.int64))  # fmt: skip
 
 
 @njit(inline="always")
@@ -728,24 +646,8 @@ def _take(merge, state, sched, U, out):
 
 
 @njit(inline="always")
-def _run_shared(
-    integrate,
-    merge,
-    start,
-    store,
-    units,
-    state,
-    U,
-    sched,
-    inputs,
-    dt,
-    n_steps,
-    law,
-    limits,
-    record,
-    traj,
-    out,
-):
+def _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, dt, n_steps, law,
+                limits, record, traj, out):  # fmt: skip
     """One thread's share of units [0, U): take a unit, integrate it one span, give it back.
 
     Every call on the same ``sched`` (:data:`READY` ...) runs this loop side
@@ -793,30 +695,8 @@ def _run_shared(
 
 
 @njit(inline="always")
-def run_units(
-    rhs,
-    integrate,
-    start,
-    store,
-    pack,
-    merge,
-    lay,
-    units,
-    state,
-    U,
-    k0,
-    k1,
-    sched,
-    inputs,
-    dt,
-    n_steps,
-    law,
-    limits,
-    compact,
-    record,
-    traj,
-    out,
-):
+def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k0, k1,
+              sched, inputs, dt, n_steps, law, limits, compact, record, traj, out):  # fmt: skip
     """Integrate work units [0, U) of ``state`` over steps [k0, k1).
 
     ``state``: the work arrays (:func:`new_state`).  At k0 = 0 the units are
@@ -849,24 +729,8 @@ def run_units(
     compactions made.
     """
     if sched.shape[0] > 0:
-        shrank = _run_shared(
-            integrate,
-            merge,
-            start,
-            store,
-            units,
-            state,
-            U,
-            sched,
-            inputs,
-            dt,
-            n_steps,
-            law,
-            limits,
-            record,
-            traj,
-            out,
-        )
+        shrank = _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, dt,
+                             n_steps, law, limits, record, traj, out)  # fmt: skip
         return 0, shrank
     measured, tol, usat, rlim, period, delay = law
     W_all, Wn, idx, idxn, us, usn, n_alive = state
@@ -901,24 +765,8 @@ def run_units(
                 s = us[u]
                 _copy_rows(w, zs, za, lay[NZ])
                 nu = NU[s, n_steps] if noisy else NU[0, 0]
-                rhs(
-                    w,
-                    True,
-                    1.0,
-                    0.0,
-                    False,
-                    n_steps * dt,
-                    D[s, 2 * n_steps],
-                    nu,
-                    cst[s],
-                    measured,
-                    tol,
-                    usat,
-                    rlim,
-                    period > 0,
-                    delay > 0,
-                    idx[u].shape[0],
-                )
+                rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
+                    measured, tol, usat, rlim, period > 0, delay > 0, idx[u].shape[0])  # fmt: skip
                 _record_signals(lay, w, s, n_steps, traj, idx[u])
         for u in range(n_units):
             store(W[u], idx[u], us[u], out)
@@ -966,9 +814,8 @@ def time_loop(lay: tuple, rhs, output, module: str) -> tuple:
     """
 
     def integrate(w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx):
-        return step_unit(
-            rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx
-        )
+        return step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record,
+                         traj, idx)  # fmt: skip
 
     def start(w, idx_u, s, lo, m, inputs, limits, record, traj):
         _start_unit(output, lay, w, idx_u, s, lo, m, inputs, limits, record, traj)
@@ -978,9 +825,8 @@ def time_loop(lay: tuple, rhs, output, module: str) -> tuple:
 
     def pack(W, Wn, idx, idxn, us, usn, n_alive, U, out):
         z_out, met_out, code_out, tfail_out = out
-        return compact_units(
-            lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out
-        )
+        return compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out,
+                             code_out, tfail_out)  # fmt: skip
 
     def merge(state, sched, U, best, out):
         return merge_group(lay, state, sched, U, best, out)
