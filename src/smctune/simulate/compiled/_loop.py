@@ -76,6 +76,22 @@ trapezoid = njit(inline="always")(objectives.trapezoid)
 effort_step = njit(inline="always")(objectives.effort_step)
 
 
+def _row_reader(count: int):
+    """``rows(w, first, L)``: ``count`` values L apart from ``first``, as a tuple.
+
+    numba builds no tuple in a loop, so the reader is written for the table's
+    row count (:data:`N_EFFORT_ROWS`): one lane's effort rows, as effort_step takes them.
+    """
+    reads = "".join(f"w[first + {r} * L], " for r in range(count))
+    source = f"def rows(w, first, L):\n    return ({reads})\n"
+    namespace: dict = {}
+    exec(compile(source, f"<effort rows {count}>", "exec"), namespace)  # noqa: S102
+    return namespace["rows"]
+
+
+effort_rows = njit(inline="always")(_row_reader(N_EFFORT_ROWS))
+
+
 @njit(inline="always")
 def rk4_store(w, j, p, kj, za, zs, ka, first, wk, h, final):
     """Fold stage rate kj of state row j, lane p into the RK4 sums.
@@ -107,7 +123,7 @@ def _copy_row(dst, src):
 
 
 @njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, usat):
+def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
 
     The effort metrics are of the u the actuator delivers, sat(u) within ``usat``.
@@ -145,7 +161,7 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, us
             w[peak + p] = q if q > w[peak + p] else w[peak + p]
     n_alive = 0
     m = met + n * L  # the effort metrics' rows, the last time outside the band, the late peak
-    due = t1 > settle_after
+    due = t1 > deadline
     for p in range(L):
         c = 2.0 if not (w[rok + p] > 0.0) else (
             1.0 if w[f_bad + p] > 0.0 else (
@@ -159,13 +175,9 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, us
         good = was & (c == 0.0)
         w[alive + p] = 1.0 if good else 0.0
         n_alive += 1 if good else 0
-        old = (w[m + p], w[m + L + p], w[m + 2 * L + p], w[m + 3 * L + p], w[m + 4 * L + p],
-               w[m + 5 * L + p])  # fmt: skip
-        new = effort_step(
-            old[0], old[1], old[2], old[3], old[4], old[5], hdt, t, t1,
-            saturate(w[za + u_row + p], usat), saturate(w[zs + u_row + p], usat), late,
-            w[udot + p],
-        )  # fmt: skip
+        old = effort_rows(w, m + p, L)
+        u0, u1 = saturate(w[za + u_row + p], usat), saturate(w[zs + u_row + p], usat)
+        new = effort_step(old, hdt, t, t1, u0, u1, late, w[udot + p])
         for r in range(N_EFFORT_ROWS):
             w[m + r * L + p] = new[r] if good else old[r]
         last = w[m + LAST_OUT * L + p]
@@ -257,7 +269,7 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
     cst, D, NU = inputs.cst, inputs.D, inputs.NU
     cst_s = cst[s]
     measured, tol, usat, rlim, period, delay = law
-    diverge_limit, band, settle_after = limits.diverge_limit, limits.band, limits.settle_after
+    diverge_limit, band, deadline = limits.diverge_limit, limits.band, limits.settling_time_max
     hdt = 0.5 * dt
     dt6 = dt / 6.0
     held = period > 0
@@ -308,7 +320,7 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
-        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, settle_after, usat)
+        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat)
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
