@@ -30,10 +30,21 @@ def plant(request):
     return PLANTS[request.param]()
 
 
-@pytest.fixture(params=sorted(CONTROLLERS))
+# Every registered family with its default options, and the option forms that change its
+# decision variables (the LQR's Cholesky weights): "<family>-<form>" builds the form.
+FAMILY_FORMS = {"lqr-cholesky": {"weights": "cholesky"}}
+FAMILY_CASES = sorted([*CONTROLLERS, *FAMILY_FORMS])
+
+
+def build_family(case: str):
+    """The family of a :data:`FAMILY_CASES` name, with that form's options."""
+    return CONTROLLERS[case.split("-")[0]](**FAMILY_FORMS.get(case, {}))
+
+
+@pytest.fixture(params=FAMILY_CASES)
 def controller(request):
-    """Every registered control family, with its default options."""
-    return CONTROLLERS[request.param]()
+    """Every registered control family, with its default options, and every family form."""
+    return build_family(request.param)
 
 
 # The long reference-engine cases (5-25 s each) of tests that run every plant, or one long

@@ -158,6 +158,8 @@ QUICK = ROOT / "configs" / "quick.toml"
         (["controller.dead_zone=-0.1"], "controller.dead_zone"),
         (["controller.leakage='strong'"], "controller.leakage"),
         (["controller.leakage=inf"], "controller.leakage"),
+        (["controller.weights='cholesky'"], "controller.weights"),
+        (["controller.name='lqr'", "controller.weights='full'"], "controller.weights"),
     ],
 )
 def test_config_refuses_options_and_bounds_a_family_cannot_take(overrides, key):
@@ -187,7 +189,8 @@ def test_an_asmc_remedy_is_an_option_and_off_leaves_the_run_as_it_was():
 
 def test_one_config_serves_every_family(controller):
     """quick.toml's ASMC gain set stays in the config, unused, for the other families."""
-    cfg = config.load(QUICK, [f"controller.name='{controller.name}'"])
+    options = [f"controller.{k}={v!r}" for k, v in controller.options().items()]
+    cfg = config.load(QUICK, [f"controller.name='{controller.name}'", *options])
     assert cfg.variable_names == controller.variables(3)
     usable = cfg.family_gain_sets()
     assert ("paper_table2" in usable) == (controller.name == "asmc")
@@ -217,3 +220,95 @@ def test_the_listing_names_every_variable_and_the_law(controller):
     for name in controller.variables(2):
         assert name in text
     assert "u" in text and controller.reference in text
+
+
+# A static feedback that meets every constraint of quick.toml on the DIPC, found by a search
+# directly in K; no LQR with a diagonal Q gives it.
+QUICK_DESIGN = (-214.5, 6.66, 567.6, 180.4, 137.8, 132.3)
+
+
+def test_sf_default_bounds_on_the_dipc_hold_the_design_that_meets_quick_toml():
+    cfg = config.load(QUICK, ["controller.name='sf'"])
+    space = cfg.space()
+    assert space.names == tuple(f"K{j + 1}" for j in range(6)) and not any(space.log)
+    assert all(
+        lo <= k <= hi for lo, k, hi in zip(space.lower, QUICK_DESIGN, space.upper, strict=True)
+    )
+    sf = cfg.controller.build()
+    margin = cfg.constraints.zero_dynamics_margin
+    assert sf.zero_dynamics(*linearise(cfg.plant.build()), np.array([QUICK_DESIGN]))[0] < -margin
+
+
+def test_sf_default_bounds_are_the_central_spread_of_lqr_gains(plant):
+    """Two significant digits, rounded outward; they hold most, not all, of the LQR gains of
+    an independent draw over the lqr family's weight box (a box from the extremes would be
+    far wider: the gains span decades)."""
+    from smctune.controllers.lqr import lqr_gain
+
+    bounds = CONTROLLERS["sf"]().plant_bounds(plant)
+    lo = np.array([bounds[f"K{j + 1}"][0] for j in range(2 * plant.n)])
+    hi = np.array([bounds[f"K{j + 1}"][1] for j in range(2 * plant.n)])
+    for v in (*lo, *hi):
+        assert v == float(f"{v:.2g}")
+    A, b = linearise(plant)
+    rng = np.random.default_rng(1)
+    n2 = 2 * plant.n
+    K = []
+    for _ in range(200):
+        q, r = 10 ** rng.uniform(-3, 5, n2), 10 ** rng.uniform(-5, 2)
+        K.append(lqr_gain(A, b, np.diag(q), r))
+    inside = ((np.array(K) >= lo) & (np.array(K) <= hi)).mean(axis=0)
+    assert (inside > 0.8).all() and (inside < 0.99).all(), inside
+
+
+def test_sf_applies_minus_K_x_and_its_zero_dynamics_are_the_closed_loops(plant):
+    sf = CONTROLLERS["sf"]()
+    A, b = linearise(plant)
+    K = np.array(list(CONTROLLERS["lqr"]().derive(lqr_weights(plant)[None], A, b).values()))[:, 0]
+    res = reference(plant, sf, K[None], scenarios_for(plant, t_final=2.0), record=True)
+    x, u = res.trajectory["x"][0, 0], res.trajectory["u"][0, 0]
+    assert res.status[0, 0] == st.OK
+    np.testing.assert_allclose(u, -x @ K, rtol=1e-12, atol=1e-12 * np.abs(u).max())
+    want = np.linalg.eigvals(A - np.outer(b, K)).real.max()
+    assert sf.zero_dynamics(A, b, K[None])[0] == pytest.approx(want, rel=1e-12)
+
+
+def test_cholesky_weights_by_hand_and_against_an_independent_riccati_solve(plant):
+    import scipy.linalg
+
+    from smctune.controllers.lqr import cholesky_weight
+
+    # q = (4, 9), rho21 = 0.5: L = [[2, 0], [0.5 sqrt(2 * 3), 3]]
+    Q = cholesky_weight([4.0, 9.0], [0.5])
+    np.testing.assert_allclose(Q, [[4.0, np.sqrt(6.0)], [np.sqrt(6.0), 1.5 + 9.0]], rtol=1e-15)
+    lqr = CONTROLLERS["lqr"](weights="cholesky")
+    n2 = 2 * plant.n
+    names = lqr.variables(plant.n)
+    assert names[:n2] == [f"q{i + 1}" for i in range(n2)] and names[-1] == "r"
+    assert len(names) == n2 + n2 * (n2 - 1) // 2 + 1 and names[n2] == "rho2_1"
+    w = lqr_weights(plant)
+    A, b = linearise(plant)
+    diagonal = CONTROLLERS["lqr"]().derive(w[None], A, b)
+    zero_rho = np.r_[w[:n2], np.zeros(len(names) - n2 - 1), w[n2]]
+    same = lqr.derive(zero_rho[None], A, b)
+    for k in diagonal:  # Q = L Lᵀ with L_ii = √q_i: q_i to rounding
+        np.testing.assert_allclose(same[k], diagonal[k], rtol=1e-9)
+    rho = np.random.default_rng(0).uniform(-0.9, 0.9, len(names) - n2 - 1)
+    g = np.r_[w[:n2], rho, w[n2]]
+    K = np.array(list(lqr.derive(g[None], A, b).values()))[:, 0]
+    Q = cholesky_weight(w[:n2], rho)
+    P = scipy.linalg.solve_continuous_are(A, b[:, None], Q, [[w[n2]]])
+    np.testing.assert_allclose(K, (b @ P) / w[n2], rtol=1e-8)
+    assert lqr.zero_dynamics(A, b, g[None])[0] < 0
+    assert not np.allclose(K, np.array(list(diagonal.values()))[:, 0])
+
+
+def test_both_lqr_weight_forms_share_one_kernel_and_the_diagonal_keeps_its_key():
+    diagonal, cholesky = CONTROLLERS["lqr"](), CONTROLLERS["lqr"](weights="cholesky")
+    assert diagonal.definition_key(3) == cholesky.definition_key(3)
+    assert diagonal.options() == {} and cholesky.options() == {"weights": "cholesky"}
+    base = config.load(QUICK, ["controller.name='lqr'"])
+    assert "weights" not in base.model_dump(mode="json")["controller"]
+    cfg = config.load(QUICK, ["controller.name='lqr'", "controller.weights='cholesky'"])
+    assert cfg.variable_names == cholesky.variables(3) and cfg.digest() != base.digest()
+    assert "rho2_1" in CONTROLLERS["lqr"].describe()

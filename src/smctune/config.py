@@ -238,7 +238,8 @@ class ScenarioConfig(Section):
         return self
 
 
-FAMILY_OPTIONS = ("switch", "phi", "dead_zone", "leakage")  # [controller] keys a family takes
+# [controller] keys a family takes
+FAMILY_OPTIONS = ("switch", "phi", "dead_zone", "leakage", "weights")
 
 
 def _off(remedy) -> bool:
@@ -256,7 +257,8 @@ class ControllerConfig(_Defined):
     ``switch``, ``phi``, ``dead_zone`` and ``leakage`` are family options
     (``asmc``: switch "sign" or "tanh" with width phi, and the remedies for an
     ever-growing adaptive gain, a dead zone |s| < dead_zone and the leakage
-    sigma of sigma-modification, off at 0; ``smc``: the boundary layer phi);
+    sigma of sigma-modification, off at 0; ``smc``: the boundary layer phi;
+    ``lqr``: ``weights``, "diagonal" or "cholesky");
     None takes the family's default, and giving one to a family without it is
     an error.  A remedy unset or at 0 is left out of the resolved config (and
     so of the digest), as before the remedies existed.
@@ -268,6 +270,8 @@ class ControllerConfig(_Defined):
     phi: PositiveFloat | None = None
     dead_zone: NonNegative | None = Field(default=None, exclude_if=_off)
     leakage: NonNegative | None = Field(default=None, exclude_if=_off)
+    # lqr: Q = diag(q), or Q = L Lᵀ with searched correlations; unset: not written (the digest)
+    weights: Literal["diagonal", "cholesky"] | None = Field(default=None, exclude_if=_off)
     measurement: Literal["measured", "model"] = "measured"
     singular_tol: Annotated[float, Field(gt=0, lt=1)] = 1e-6
     # Actuator and sampling (docs/model.md); None: off, the paper's setting.
@@ -538,7 +542,7 @@ class Config(Section):
     @property
     def variable_names(self) -> list[str]:
         """The controller's decision variables, in archive order."""
-        return self.controller.definition().variables(self.n)
+        return self.controller.build().variables(self.n)
 
     def family_gain_sets(self) -> dict[str, dict[str, float]]:
         """The gain sets of the configured controller (a set of another family's
@@ -554,7 +558,7 @@ class Config(Section):
 
     def space(self):
         """The decision space: variables, bounds, and which are searched in log10."""
-        return self.controller.build().space(self.n, self.family_bounds())
+        return self.controller.build().space(self.n, self.family_bounds(), self.plant.build())
 
     @property
     def objective_names(self) -> list[str]:

@@ -11,6 +11,7 @@ from smctune.controllers.base import Controller as Controller
 from smctune.controllers.base import Law as Law
 from smctune.controllers.base import Signals as Signals
 from smctune.controllers.lqr import LQR as LQR
+from smctune.controllers.sf import StateFeedback as StateFeedback
 from smctune.controllers.smc import SlidingModeControl as SlidingModeControl
 from smctune.controllers.space import DecisionSpace as DecisionSpace
 from smctune.controllers.sta import SuperTwisting as SuperTwisting
@@ -21,6 +22,7 @@ GROUP = "smctune.controllers"
 FAMILIES = {
     "asmc": "smctune.controllers.asmc:AdaptiveSMC",
     "lqr": "smctune.controllers.lqr:LQR",
+    "sf": "smctune.controllers.sf:StateFeedback",
     "smc": "smctune.controllers.smc:SlidingModeControl",
     "sta": "smctune.controllers.sta:SuperTwisting",
 }

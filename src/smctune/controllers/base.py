@@ -95,6 +95,8 @@ class Controller:
     states: ClassVar[tuple[str, ...]] = ()
     control_state: ClassVar[str | None] = None
     option_defaults: ClassVar[dict[str, Any]] = {}
+    # options whose other values change the decision variables (the listing shows each form)
+    variable_options: ClassVar[dict[str, tuple]] = {}
 
     def __init__(self, **options):
         unknown = set(options) - set(self.option_defaults)
@@ -114,15 +116,17 @@ class Controller:
         """Variables searched in log10 (weights that span decades)."""
         return set()
 
-    def space(self, n: int, bounds: dict | None = None):
+    def space(self, n: int, bounds: dict | None = None, plant=None):
         """The :class:`~smctune.controllers.space.DecisionSpace` of the variables.
 
-        ``bounds`` overrides :meth:`default_bounds` for some variables.
+        ``bounds`` overrides the defaults for some variables: :meth:`plant_bounds`
+        of ``plant`` when one is given, else :meth:`default_bounds`.
         """
         from smctune.controllers.space import DecisionSpace
 
         names = self.variables(n)
-        full = self.default_bounds(n) | (bounds or {})
+        defaults = self.default_bounds(n) if plant is None else self.plant_bounds(plant)
+        full = defaults | (bounds or {})
         logs = self.log_scaled(n)
         return DecisionSpace(
             names=tuple(names),
@@ -146,6 +150,12 @@ class Controller:
     def default_bounds(self, n: int) -> dict[str, tuple[float, float]]:
         """Default search bounds of every variable."""
         raise NotImplementedError
+
+    def plant_bounds(self, plant) -> dict[str, tuple[float, float]]:
+        """Default search bounds on ``plant``: :meth:`default_bounds` unless the family's
+        depend on the plant (``sf``'s come from LQR designs on its linearisation).
+        """
+        return self.default_bounds(plant.n)
 
     def law(self, s: Signals) -> Law:
         """The control law in terms of the signals."""
@@ -179,8 +189,14 @@ class Controller:
         return []
 
     def options(self) -> dict:
-        """The family's options (they enter the generated code's key)."""
+        """The family's options."""
         return {k: getattr(self, k) for k in self.option_defaults}
+
+    def code_options(self) -> dict:
+        """The options the law's generated code depends on (they enter its key): all of them,
+        unless a family's option changes only what :meth:`derive` computes.
+        """
+        return self.options()
 
     @classmethod
     def describe(cls) -> str:
@@ -188,6 +204,10 @@ class Controller:
         example = cls()
         lines = [f"{cls.name}: {cls.title}"]
         lines.append(f"  variables (n = 2): {', '.join(example.variables(2))}")
+        for key, values in cls.variable_options.items():
+            for value in values:
+                form = cls(**{key: value}).variables(2)
+                lines.append(f"  variables with {key} = {value!r}: {', '.join(form)}")
         logs = sorted(example.log_scaled(2))
         if logs:
             lines.append(f"  searched in log10: {', '.join(logs)}")
@@ -213,7 +233,7 @@ class Controller:
         parts = package_code("smctune.controllers", "smctune.codegen")
         parts += definition_parts(type(self), "smctune.controllers")
         parts += versions("sympy")
-        parts += [f"{type(self).__module__}.{type(self).__qualname__}", repr(self.options())]
+        parts += [f"{type(self).__module__}.{type(self).__qualname__}", repr(self.code_options())]
         parts.append(f"n={n}")
         return digest(parts)
 
