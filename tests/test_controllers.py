@@ -303,9 +303,9 @@ def test_cholesky_weights_by_hand_and_against_an_independent_riccati_solve(plant
     assert not np.allclose(K, np.array(list(diagonal.values()))[:, 0])
 
 
-def test_both_lqr_weight_forms_share_one_kernel_and_the_diagonal_keeps_its_key():
+def test_the_diagonal_lqr_keeps_its_key_and_the_cholesky_form_is_a_config_option():
     diagonal, cholesky = CONTROLLERS["lqr"](), CONTROLLERS["lqr"](weights="cholesky")
-    assert diagonal.definition_key(3) == cholesky.definition_key(3)
+    assert diagonal.definition_key(3) == CONTROLLERS["lqr"](weights="diagonal").definition_key(3)
     assert diagonal.options() == {} and cholesky.options() == {"weights": "cholesky"}
     base = config.load(QUICK, ["controller.name='lqr'"])
     assert "weights" not in base.model_dump(mode="json")["controller"]

@@ -192,12 +192,6 @@ class Controller:
         """The family's options."""
         return {k: getattr(self, k) for k in self.option_defaults}
 
-    def code_options(self) -> dict:
-        """The options the law's generated code depends on (they enter its key): all of them,
-        unless a family's option changes only what :meth:`derive` computes.
-        """
-        return self.options()
-
     @classmethod
     def describe(cls) -> str:
         """A few lines for ``tune controllers``: variables, states, options and the law."""
@@ -233,7 +227,7 @@ class Controller:
         parts = package_code("smctune.controllers", "smctune.codegen")
         parts += definition_parts(type(self), "smctune.controllers")
         parts += versions("sympy")
-        parts += [f"{type(self).__module__}.{type(self).__qualname__}", repr(self.code_options())]
+        parts += [f"{type(self).__module__}.{type(self).__qualname__}", repr(self.options())]
         parts.append(f"n={n}")
         return digest(parts)
 

@@ -99,12 +99,6 @@ u = -K x   (A, b: the nominal plant linearised at its equilibrium)
         """The options, without the default weights: a diagonal LQR keeps the key it had."""
         return {} if self.weights == "diagonal" else {"weights": self.weights}
 
-    def code_options(self):
-        """None: the weights decide K (:meth:`derive`), not the law's code, so both forms
-        share one compiled kernel.
-        """
-        return {}
-
     def _correlations(self, n):
         rows, cols = np.tril_indices(2 * n, -1)
         return [f"rho{i + 1}_{j + 1}" for i, j in zip(rows, cols, strict=True)]

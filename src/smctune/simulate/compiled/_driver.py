@@ -77,7 +77,7 @@ def kernel_for(plant: Plant, controller: Controller, mismatch: bool = False):
 
         return kernel_source(plant, controller, mismatch=mismatch)
 
-    pair = (type(plant), type(controller), repr(controller.code_options()), plant.n, mismatch)
+    pair = (type(plant), type(controller), repr(controller.options()), plant.n, mismatch)
     if pair not in _KERNELS:
         kernel = load_generated(
             f"kernel_{plant.name}_{controller.name}{'_mismatch' if mismatch else ''}",
