@@ -173,6 +173,19 @@ def assert_until_switching(ref, out, mask):
     return until
 
 
+def within_rk4(controller, A, b, gains, dt):
+    """False for a linear-feedback candidate (u = -K x: lqr's K, sf's gains) whose closed loop
+    has a mode beyond RK4's stability interval (|lambda dt| < 2.78, with a margin: 2.5)."""
+    if controller.derived_names(A.shape[0] // 2)[:1] == ["K1"]:
+        K = np.column_stack(list(controller.derive(gains, A, b).values()))
+    elif controller.variables(A.shape[0] // 2)[:1] == ["K1"]:
+        K = np.atleast_2d(gains)
+    else:
+        return np.ones(len(gains), bool)
+    fastest = [np.abs(np.linalg.eigvals(A - np.outer(b, k))).max() for k in K]
+    return np.array(fastest) * dt < 2.5
+
+
 def assert_parity(
     plant, controller, gains, sc, options=None, limits=None, disturbed=True, sensitive=False
 ):
@@ -199,11 +212,9 @@ def assert_parity(
     ref = reference(plant, controller, gains, sc, options, limits)
     out = compiled(plant, controller, gains, sc, options, limits)
     A, b = linearise(plant)
-    stable = controller.zero_dynamics(A, b, gains) < 0
-    if controller.name == "lqr":  # and inside RK4's stability interval (|lambda dt| < 2.78)
-        K = np.column_stack(list(controller.derive(gains, A, b).values()))
-        fastest = [np.abs(np.linalg.eigvals(A - np.outer(b, k))).max() for k in K]
-        stable &= np.array(fastest) * sc.dt < 2.5
+    stable = (controller.zero_dynamics(A, b, gains) < 0) & within_rk4(
+        controller, A, b, gains, sc.dt
+    )
     stable = np.broadcast_to(stable[:, None], ref.status.shape)
     chattering = controller.name in CHATTERING
     compared = stable if chattering or sensitive else np.ones_like(stable)
@@ -468,6 +479,10 @@ def test_recorded_trajectories_match_the_reference(plant, controller):
     ref = reference(plant, controller, gains, sc, record=True)
     out = compiled(plant, controller, gains, sc, record=True)
     np.testing.assert_array_equal(out.status, ref.status)
+    from smctune.plants.linear import linearise
+
+    # A linear loop beyond RK4's stability interval amplifies round-off: its statuses only.
+    followed = within_rk4(controller, *linearise(plant), gains, sc.dt)
     spread = None
     if controller.name in CHATTERING:
         spread = roundoff_spread(plant, controller, gains, sc, record=True)
@@ -481,7 +496,12 @@ def test_recorded_trajectories_match_the_reference(plant, controller):
         tol = RTOL * np.fmax(np.abs(r), scale)
         if spread is not None:
             tol = np.fmax(tol, SENSITIVITY * spread[name])
-        assert_within(name, k, r, tol, np.isfinite(r))
+        rows = (
+            followed.reshape((-1,) + (1,) * (r.ndim - 1))
+            if r.shape[:1] == gains.shape[:1]
+            else True
+        )
+        assert_within(name, k, r, tol, np.isfinite(r) & rows)
     # Recording changes nothing else: the metrics are those of an unrecorded run.
     assert_identical(out, compiled(plant, controller, gains, sc))
 

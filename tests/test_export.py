@@ -100,7 +100,7 @@ def compare(plant, controller, options, kind, law_of, tol=TIGHT):
     assert out.status == ref.status[0, 0], (out.status, ref.status[0, 0])
     assert np.isfinite(out.x).all() and np.abs(out.u[1:]).max() > 0  # it ran and acted
     upto = None
-    if kind != "none" and controller.name != "lqr":  # chattering amplifies round-off
+    if kind != "none" and "s" in tr:  # a sliding law's chattering amplifies round-off
         upto = first_switch(tr["s"][0, 0])
         whole = gap(out.x, tr["x"][0, 0]), gap(out.u, tr["u"][0, 0])
         assert max(whole) <= LOOSE, f"{plant.name} {controller.name}: {whole}"
@@ -168,7 +168,7 @@ def test_c_export_compiles_cleanly_and_follows_the_simulator(plant, family, tmp_
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("plant", PLANTS_N2_N3, indirect=True)
 def test_c_export_under_a_disturbance(plant, family, tmp_path):
-    """Equal statuses; tight until sgn(s) first switches (the LQR: throughout)."""
+    """Equal statuses; tight until sgn(s) first switches (a linear law: throughout)."""
     controller = CONTROLLERS[family]()
     compare(plant, controller, SAMPLED, "smooth", lambda p, T: c_law(p, T, tmp_path))
 

@@ -65,6 +65,30 @@ def feedback_max_re(A: np.ndarray, b: np.ndarray, K: np.ndarray) -> np.ndarray:
     return out
 
 
+FASTEST = 500.0  # 1/s: the fastest mode of a seed design (|lambda| dt = 0.5 at dt = 1 ms)
+
+
+def moderate_weights(n2: int, count: int, rng) -> np.ndarray:
+    """``count`` weight rows (q1..q2n, r): q_i within a decade of 1, r from 1 to 100."""
+    lo, hi = [-1.0] * n2 + [0.0], [1.0] * n2 + [2.0]
+    return 10.0 ** rng.uniform(lo, hi, (count, n2 + 1))
+
+
+def seed_gains(A, b, weights) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(weights, K) of the weight rows whose LQR loop's fastest mode is under :data:`FASTEST`.
+
+    Seeds for the initial population: the corners of the ``lqr`` box give gains whose loops
+    are stiff (modes RK4 at dt = 1 ms cannot follow) or that let a far initial state fall.
+    """
+    n2 = len(b)
+    out = []
+    for w in weights:
+        K = _gain_or_nan(A, b, np.diag(w[:n2]), w[n2])
+        if np.isfinite(K).all() and np.abs(np.linalg.eigvals(A - np.outer(b, K))).max() < FASTEST:
+            out.append((w, K))
+    return out
+
+
 def state_feedback_law(s: Signals) -> Law:
     """The law u = -K x with the gains K1..K_{2n} (variables or derived), and u' = -K x'."""
     n2 = 2 * s.n
@@ -145,5 +169,18 @@ u = -K x   (A, b: the nominal plant linearised at its equilibrium)
         return feedback_max_re(*true, K)
 
     def linear_designs(self, plant, lo, hi, count, rng):
-        """None: every LQR candidate is a linear design already (uniform in log10 does it)."""
-        return []
+        """Moderate diagonal designs (:func:`moderate_weights`; ρ = 0 in the Cholesky form)
+        inside [lo, hi] whose loops RK4 follows: the same seeds as ``sf``'s, so that both
+        forms of linear feedback start alike.
+        """
+        from smctune.plants.linear import linearise
+
+        A, b = linearise(plant)
+        n2 = len(b)
+        designs = []
+        for w, _ in seed_gains(A, b, moderate_weights(n2, 20 * count, rng)):
+            rho = np.zeros(len(self._correlations(plant.n)) if self.weights == "cholesky" else 0)
+            g = np.r_[w[:n2], rho, w[n2]]
+            if (g >= lo).all() and (g <= hi).all():
+                designs.append(g)
+        return designs[:count]

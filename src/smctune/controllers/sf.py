@@ -19,7 +19,14 @@ import functools
 import numpy as np
 
 from smctune.controllers.base import Controller, Law, Signals
-from smctune.controllers.lqr import LQR, feedback_max_re, lqr_gain, state_feedback_law
+from smctune.controllers.lqr import (
+    LQR,
+    feedback_max_re,
+    lqr_gain,
+    moderate_weights,
+    seed_gains,
+    state_feedback_law,
+)
 
 DRAWS = 500  # LQR designs the default bounds are read from
 
@@ -102,9 +109,11 @@ u = -K x = -(K1 x1 + K2 x1' + ... + K2n xn')
         return self.zero_dynamics(*true, gains)
 
     def linear_designs(self, plant, lo, hi, count, rng):
-        """LQR gains from log-uniform weights in the ``lqr`` family's box, those inside [lo, hi]."""
+        """LQR gains of moderate weights inside [lo, hi] whose loops RK4 follows: the seeds of
+        the ``lqr`` family (:func:`~smctune.controllers.lqr.seed_gains`).
+        """
         from smctune.plants.linear import linearise
 
         A, b = linearise(plant)
-        designs = _lqr_designs(A, b, _weight_draws(len(b), 20 * count, rng))
-        return [K for K in designs if (K >= lo).all() and (K <= hi).all()][:count]
+        seeds = seed_gains(A, b, moderate_weights(len(b), 20 * count, rng))
+        return [K for _, K in seeds if (K >= lo).all() and (K <= hi).all()][:count]
