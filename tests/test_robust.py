@@ -98,10 +98,10 @@ def test_zero_dynamics_are_the_worst_over_the_scenarios_true_plants():
     assert setup.scenarios.mismatch and len(setup.true_linearisations) == 4
     gains = np.vstack([stabilising_asmc(setup.plant), stabilising_asmc(setup.plant, k=2.0)])
     worst = setup.zero_dynamics(gains)
-    each = [setup.controller.zero_dynamics(A, b, gains) for A, b in setup.true_linearisations]
+    law, nominal = setup.controller, setup.linearisation
+    each = [law.true_zero_dynamics(nominal, true, gains) for true in setup.true_linearisations]
     np.testing.assert_array_equal(worst, np.max(each, axis=0))
-    nominal = setup.controller.zero_dynamics(*setup.linearisation, gains)
-    assert (np.abs(worst - nominal) > 1e-6).all()  # the true plants' sliding dynamics differ
+    assert (np.abs(worst - law.zero_dynamics(*nominal, gains)) > 1e-6).all()  # the loops differ
     assert make_setup(load(QUICK)).true_linearisations == ()  # no perturbation: the nominal only
 
 
@@ -167,3 +167,94 @@ def test_initial_half_widths_in_the_config():
         load(QUICK, ["scenario.initial.half_widths=[0.1,0.1]"])
     with pytest.raises(UserError, match=r"scenario.initial.half_widths.1"):
         load(QUICK, ["scenario.initial.half_widths=[0.1,-1,0,0,0,0]"])
+
+
+# quick.toml's knee (search version 2, seed 1) and a true DIPC with m2 x 1.2 and l2 x 0.8
+QUICK_KNEE = (-0.0904909, 0.721722, 14.6617, 0.951330, 2.60511, 3.54549, 9.91177, 3.89831,
+              49.8112, 9.11823)  # fmt: skip
+
+
+def _true_dipc():
+    import dataclasses
+
+    plant = PLANTS["dipc"]()
+    p = plant.params
+    return plant, dataclasses.replace(p, m2=1.2 * p.m2, l2=0.8 * p.l2)
+
+
+def test_the_zero_dynamics_on_a_true_plant_are_the_loop_the_nominal_terms_enforce():
+    """The knee's check on the mismatched DIPC: the surface's sliding dynamics on the true plant
+    (what the check used to report, as if the equivalent control knew the true plant) are
+    unstable, the loop the law enforces, A_true - b_true K_nominal, is stable."""
+    plant, true_params = _true_dipc()
+    nominal, true = linearise(plant), linearise(plant, params=true_params)
+    gains = np.array([QUICK_KNEE])
+    c, lam = gains[0, :6], gains[0, 6]
+    K = c @ (nominal[0] + lam * np.eye(6)) / (c @ nominal[1])
+    enforced = np.linalg.eigvals(true[0] - np.outer(true[1], K)).real.max()
+    asmc = make_controller("asmc")
+    assert asmc.true_zero_dynamics(nominal, true, gains)[0] == pytest.approx(enforced, rel=1e-12)
+    assert enforced < -1.0  # -1.38 1/s
+    assert asmc.zero_dynamics(*true, gains)[0] > 100.0  # +257 1/s: the surface on the true plant
+    for name in ("asmc", "smc", "sta"):  # on the nominal plant, nothing changes
+        law = make_controller(name)
+        g = gains if name == "asmc" else np.r_[gains[0, :6], 2.0, 5.0][None]
+        assert law.true_zero_dynamics(nominal, nominal, g) == law.zero_dynamics(*nominal, g)
+
+
+@pytest.mark.parametrize("family", ["smc", "sta", "lqr", "sf"])
+@pytest.mark.parametrize("measurement", ["measured", "model"])
+def test_the_zero_dynamics_on_a_true_plant_match_a_numerical_linearisation(family, measurement):
+    """The families whose law is smooth near the origin (smc inside its boundary layer, the
+    super-twisting law with k1 = k2 = 0, its equivalent control alone): the check equals the
+    largest real part of the closed loop that the reference engine integrates on the true
+    plant, linearised by central differences at the origin (for the super-twisting law, with
+    its s mode, the eigenvalue nearest 0, left out as the check leaves it out).  The ASMC's u
+    is a state driven by sgn(s), which has no linearisation; its check is the smc's formula
+    without the reaching term (the test above)."""
+    from smctune.scenarios import stack_params
+    from smctune.simulate.loop import Loop
+    from smctune.simulate.types import ControllerOptions
+
+    plant, true_params = _true_dipc()
+    nominal, true = linearise(plant), linearise(plant, params=true_params)
+    law = make_controller(family)
+    if family == "smc":
+        gains = np.r_[QUICK_KNEE[:6], 2.0, 5.0][None]
+    elif family == "sta":
+        gains = np.r_[QUICK_KNEE[:6], 0.0, 0.0][None]
+    elif family == "lqr":
+        gains = np.array([[1.0, 0.1, 10.0, 0.1, 100.0, 1.0, 0.01]])
+    else:
+        gains = np.array([[-214.5, 6.66, 567.6, 180.4, 137.8, 132.3]])
+    n2, h = 6, 1e-7
+    E = 2 * n2
+    params = stack_params([true_params], np.zeros(E, int))
+    options = ControllerOptions(measurement)
+    loop = Loop(plant, law, np.repeat(gains, E, axis=0), params, options, mismatch=True)
+    z = np.zeros((E, n2 + len(law.states)))  # the law's own states at 0
+    z[:, :n2] = np.vstack([h * np.eye(n2), -h * np.eye(n2)])
+    d = np.zeros((E, plant.n))
+    loop.start(z, d)
+    zdot = loop.rhs(z, 0.0, d)[0][:, :n2]
+    J = (zdot[:n2] - zdot[n2:]).T / (2 * h)
+    eig = np.linalg.eigvals(J)
+    if family == "sta":
+        eig = np.delete(eig, np.argmin(np.abs(eig)))
+    numerical = eig.real.max()
+    check = law.true_zero_dynamics(nominal, true, gains)[0]
+    assert check == pytest.approx(numerical, rel=1e-5, abs=1e-6)
+
+
+def test_a_run_on_mismatched_plants_digests_the_zero_dynamics_check_it_was_made_with(
+    monkeypatch,
+):
+    """A robust run made under the former check (version 1) no longer matches its digest, so
+    resume refuses it in one line; a run on the nominal plant alone keeps its digest."""
+    from smctune import config
+
+    robust, quick = load(ROOT / "configs" / "robust.toml"), load(QUICK)
+    now = robust.digest(), quick.digest()
+    monkeypatch.setattr(config, "ZERO_DYNAMICS_VERSION", 1)
+    assert robust.digest() != now[0]
+    assert quick.digest() == now[1]

@@ -372,6 +372,9 @@ class SearchConfig(Section):
 GAMULTIOBJ_TOLERANCE = 1e-3  # MATLAB's default ConstraintTolerance
 # Bump when the search's rules change what a config's run produces (the run digest covers it).
 SEARCH_VERSION = 2
+# The zero-dynamics check on mismatched plants: 2 follows the loop the law's nominal terms
+# enforce (A_true - b_true K_nominal); 1 took the surface's sliding dynamics on the true plant.
+ZERO_DYNAMICS_VERSION = 2
 
 
 class AlgorithmConfig(Section):
@@ -582,6 +585,8 @@ class Config(Section):
         limit, period or delay), as before they existed.  ``gamultiobj`` runs also
         digest :data:`SEARCH_VERSION`; ``nsga2`` runs, which do not read it,
         digest an unset ``crossover_ratio`` as 1.0, its default before version 2.
+        Runs with mismatched plants digest :data:`ZERO_DYNAMICS_VERSION`, so one
+        made under the former check is refused on resume.
         """
         data = self.model_dump(mode="json", exclude={"execution", "archive"})
         data["algorithm"].pop("generations")
@@ -591,6 +596,8 @@ class Config(Section):
             data["algorithm"]["crossover_ratio"] = 1.0  # unused by nsga2: its former default
         if self.algorithm.variant == "gamultiobj":  # its rules changed with the version
             data["search_version"] = SEARCH_VERSION
+        if self.scenario.perturbation:  # true plants: their zero-dynamics check changed
+            data["zero_dynamics_version"] = ZERO_DYNAMICS_VERSION
         for section in ("objectives", "constraints"):  # a CVaR level matters only for cvar
             if data[section]["aggregate"] != "cvar":
                 data[section].pop("cvar_level")

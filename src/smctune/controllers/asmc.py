@@ -100,6 +100,12 @@ vhat' = |s| / k - leakage vhat
         """Largest real part of the linearised sliding dynamics on s = 0 (docs/model.md)."""
         return zero_dynamics_max_re(A, b, gains)
 
+    def true_zero_dynamics(self, nominal, true, gains):
+        """The loop the law enforces on a true plant: its equivalent control from the nominal
+        model, A_true - b_true K_nominal (docs/model.md).
+        """
+        return zero_dynamics_max_re(*nominal, gains, true=true)
+
     def linear_designs(self, plant, lo, hi, count, rng):
         """Sliding surfaces from pole placement and LQR designs, rescaled into the c bounds."""
         return linear_designs(plant, lo, hi, count, rng)

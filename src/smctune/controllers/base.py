@@ -174,9 +174,10 @@ class Controller:
         """Like :meth:`zero_dynamics`, for a law designed on the ``nominal`` (A, b) that acts
         on a true plant linearised as ``true`` (A, b).
 
-        By default the sliding dynamics of the surface on the true plant: a
-        sliding mode, once enforced, follows the plant, not the law's model.  A
-        family whose gains are computed from the model (an LQR's K) overrides it.
+        By default :meth:`zero_dynamics` on the true plant, as if the law knew
+        it: a family whose terms come from the model overrides it with the loop
+        those terms enforce (smctune's own families do: A_true - b_true K, with
+        K the law's linear part on the nominal model).
         """
         return self.zero_dynamics(*true, gains)
 

@@ -90,8 +90,13 @@ u = u_eq - (eta sat(s / phi) + xi s) / B,  u_eq = -(sum c_2i f_i + sum c_2i-1 x_
 
     def zero_dynamics(self, A, b, gains):
         """The sliding dynamics and the linear reaching mode -(xi + eta / phi)."""
-        n2 = A.shape[0]
-        return state_surface_max_re(A, b, gains[:, :n2], gains[:, n2 + 1] + gains[:, n2] / self.phi)
+        return self.true_zero_dynamics((A, b), (A, b), gains)
+
+    def true_zero_dynamics(self, nominal, true, gains):
+        """The loop with the nominal model's equivalent control on a true plant."""
+        n2 = nominal[0].shape[0]
+        rate = gains[:, n2 + 1] + gains[:, n2] / self.phi
+        return state_surface_max_re(*nominal, gains[:, :n2], rate, true=true)
 
     def linear_designs(self, plant, lo, hi, count, rng):
         return surface_designs(plant, lo, hi, count, rng, 2)

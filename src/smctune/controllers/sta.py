@@ -49,7 +49,11 @@ u = u_eq + (-k1 |s|^(1/2) sgn(s) + w) / B,  w' = -k2 sgn(s)
 
     def zero_dynamics(self, A, b, gains):
         """The sliding dynamics on s = c.x (its reaching is not linear near s = 0)."""
-        return state_surface_max_re(A, b, gains[:, : A.shape[0]], None)
+        return self.true_zero_dynamics((A, b), (A, b), gains)
+
+    def true_zero_dynamics(self, nominal, true, gains):
+        """The sliding dynamics with the nominal model's equivalent control on a true plant."""
+        return state_surface_max_re(*nominal, gains[:, : nominal[0].shape[0]], None, true=true)
 
     def linear_designs(self, plant, lo, hi, count, rng):
         return surface_designs(plant, lo, hi, count, rng, 2)

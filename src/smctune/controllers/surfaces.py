@@ -61,15 +61,19 @@ def zero_dynamics_poles(plant: Plant, c: np.ndarray, lam: float, params=None) ->
     return np.linalg.eigvals(A - np.outer(b, K))
 
 
-def zero_dynamics_max_re(A: np.ndarray, b: np.ndarray, gains: np.ndarray) -> np.ndarray:
+def zero_dynamics_max_re(A: np.ndarray, b: np.ndarray, gains: np.ndarray, true=None) -> np.ndarray:
     """Largest real part (1/s) of the sliding dynamics of each candidate, batched.
 
     Parameters
     ----------
     A, b : ndarray (2n, 2n), (2n,)
-        Linearisation at upright (:func:`linearise`).
+        The law's model linearised at upright (:func:`linearise`): its
+        equivalent control is K = c (A + lam I) / (c b).
     gains : ndarray (P, 2n + 4)
         Gain vectors; only c and lam enter.
+    true : (A, b) or None
+        The plant the law acts on, when it is not the model: the eigenvalues
+        are those of A_true - b_true K, the loop the law's nominal terms enforce.
 
     Returns
     -------
@@ -83,7 +87,8 @@ def zero_dynamics_max_re(A: np.ndarray, b: np.ndarray, gains: np.ndarray) -> np.
     cb = c @ b
     with np.errstate(divide="ignore", invalid="ignore"):
         K = (c @ A + lam[:, None] * c) / cb[:, None]
-    Acl = A[None] - b[None, :, None] * K[:, None, :]
+    A_t, b_t = (A, b) if true is None else true
+    Acl = A_t[None] - b_t[None, :, None] * K[:, None, :]
     out = np.full(len(gains), np.nan)
     ok = np.isfinite(K).all(axis=1)
     if ok.any():
@@ -139,7 +144,7 @@ def linear_designs(plant, lo, hi, count, rng) -> list[np.ndarray]:
     return out
 
 
-def state_surface_max_re(A: np.ndarray, b: np.ndarray, c: np.ndarray, rate) -> np.ndarray:
+def state_surface_max_re(A: np.ndarray, b: np.ndarray, c: np.ndarray, rate, true=None):
     """Largest real part (1/s) of the linearised loop on a surface s = c.x, batched.
 
     Equivalent control plus a linear reaching term rate * s gives
@@ -153,6 +158,9 @@ def state_surface_max_re(A: np.ndarray, b: np.ndarray, c: np.ndarray, rate) -> n
     A, b : ndarray (2n, 2n), (2n,)
     c : ndarray (P, 2n)
     rate : ndarray (P,) or None
+    true : (A, b) or None
+        The plant the law acts on, when it is not the law's model (A, b): the
+        eigenvalues are those of A_true - b_true K with K from the model.
 
     Returns
     -------
@@ -166,8 +174,9 @@ def state_surface_max_re(A: np.ndarray, b: np.ndarray, c: np.ndarray, rate) -> n
     out = np.full(len(c), np.nan)
     ok = np.isfinite(K).all(axis=1)
     if ok.any():
-        eig = np.linalg.eigvals(A[None] - b[None, :, None] * K[ok][:, None, :])
-        if rate is None:  # drop the s mode (at 0)
+        A_t, b_t = (A, b) if true is None else true
+        eig = np.linalg.eigvals(A_t[None] - b_t[None, :, None] * K[ok][:, None, :])
+        if rate is None:  # drop the s mode (at 0 on the model; near it on a true plant)
             keep = np.argsort(np.abs(eig), axis=1)[:, 1:]
             eig = np.take_along_axis(eig, keep, axis=1)
         out[ok] = eig.real.max(axis=1)
