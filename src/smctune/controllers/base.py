@@ -95,6 +95,8 @@ class Controller:
     states: ClassVar[tuple[str, ...]] = ()
     control_state: ClassVar[str | None] = None
     option_defaults: ClassVar[dict[str, Any]] = {}
+    # options whose other values change the decision variables (the listing shows each form)
+    variable_options: ClassVar[dict[str, tuple]] = {}
 
     def __init__(self, **options):
         unknown = set(options) - set(self.option_defaults)
@@ -114,15 +116,17 @@ class Controller:
         """Variables searched in log10 (weights that span decades)."""
         return set()
 
-    def space(self, n: int, bounds: dict | None = None):
+    def space(self, n: int, bounds: dict | None = None, plant=None):
         """The :class:`~smctune.controllers.space.DecisionSpace` of the variables.
 
-        ``bounds`` overrides :meth:`default_bounds` for some variables.
+        ``bounds`` overrides the defaults for some variables: :meth:`plant_bounds`
+        of ``plant`` when one is given, else :meth:`default_bounds`.
         """
         from smctune.controllers.space import DecisionSpace
 
         names = self.variables(n)
-        full = self.default_bounds(n) | (bounds or {})
+        defaults = self.default_bounds(n) if plant is None else self.plant_bounds(plant)
+        full = defaults | (bounds or {})
         logs = self.log_scaled(n)
         return DecisionSpace(
             names=tuple(names),
@@ -147,6 +151,12 @@ class Controller:
         """Default search bounds of every variable."""
         raise NotImplementedError
 
+    def plant_bounds(self, plant) -> dict[str, tuple[float, float]]:
+        """Default search bounds on ``plant``: :meth:`default_bounds` unless the family's
+        depend on the plant (``sf``'s come from LQR designs on its linearisation).
+        """
+        return self.default_bounds(plant.n)
+
     def law(self, s: Signals) -> Law:
         """The control law in terms of the signals."""
         raise NotImplementedError
@@ -164,9 +174,10 @@ class Controller:
         """Like :meth:`zero_dynamics`, for a law designed on the ``nominal`` (A, b) that acts
         on a true plant linearised as ``true`` (A, b).
 
-        By default the sliding dynamics of the surface on the true plant: a
-        sliding mode, once enforced, follows the plant, not the law's model.  A
-        family whose gains are computed from the model (an LQR's K) overrides it.
+        By default :meth:`zero_dynamics` on the true plant, as if the law knew
+        it: a family whose terms come from the model overrides it with the loop
+        those terms enforce (smctune's own families do: A_true - b_true K, with
+        K the law's linear part on the nominal model).
         """
         return self.zero_dynamics(*true, gains)
 
@@ -179,7 +190,7 @@ class Controller:
         return []
 
     def options(self) -> dict:
-        """The family's options (they enter the generated code's key)."""
+        """The family's options."""
         return {k: getattr(self, k) for k in self.option_defaults}
 
     @classmethod
@@ -188,6 +199,10 @@ class Controller:
         example = cls()
         lines = [f"{cls.name}: {cls.title}"]
         lines.append(f"  variables (n = 2): {', '.join(example.variables(2))}")
+        for key, values in cls.variable_options.items():
+            for value in values:
+                form = cls(**{key: value}).variables(2)
+                lines.append(f"  variables with {key} = {value!r}: {', '.join(form)}")
         logs = sorted(example.log_scaled(2))
         if logs:
             lines.append(f"  searched in log10: {', '.join(logs)}")
