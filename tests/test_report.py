@@ -272,3 +272,11 @@ def test_notebook_runs_end_to_end(which, request, tmp_path):
         o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
     ]
     assert not errors
+
+
+def test_a_failed_runs_advice_suggests_linearised_sampling_only_where_it_is_not_used():
+    from smctune.reports.run_report import failing_advice
+
+    assert "linearised" in failing_advice("uniform")
+    assert "linearised" not in failing_advice("linearised")
+    assert failing_advice("linearised").startswith("more generations")

@@ -270,13 +270,21 @@ def _response_figures(run: Run, responses: list[Response], out: Path, files: lis
     save_png(fg.control(responses), out / "control.png", files)
 
 
-FAILING = (
-    'use `algorithm.sampling = "linearised"` (it seeds the population with stabilising linear '
-    "designs), more generations, or check `scenario.x0` and `scenario.limits`"
-)
-# What to try when a constraint binds: the config keys that relax it, or the search's.
+def failing_advice(sampling: str) -> str:
+    """What to try when candidates fail, for a search that samples its start by ``sampling``."""
+    seeds = (
+        'use `algorithm.sampling = "linearised"` (it seeds the population with stabilising '
+        "linear designs), "
+        if sampling != "linearised"
+        else ""
+    )
+    return seeds + "more generations, or check `scenario.x0` and `scenario.limits`"
+
+
+# What to try when a constraint binds: the config keys that relax it, or the search's
+# (g_stability's: failing_advice).
 ADVICE = {
-    "g_stability": "candidates fail before T: " + FAILING,
+    "g_stability": "candidates fail before T",
     "g_itau": "the effort bound binds: raise `constraints.itau_max`, or search longer",
     "g_umax": "the peak-input bound binds: raise `constraints.umax_max`, or search longer",
     "g_final": "the state is not inside `constraints.final_error_max` at T: search longer, or "
@@ -332,9 +340,13 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
     worst = str(binding.index[0])
     pop = run.final_population
     failed = float((pop["status"] != "ok").mean())
+    failing = failing_advice(a.sampling)
     more = ""
     if failed > 0.5 and worst != "g_stability":
-        more = f" {failed:.0%} of the final population fails a scenario: {FAILING}."
+        more = f" {failed:.0%} of the final population fails a scenario: {failing}."
+    advice = ADVICE.get(worst, "search longer")
+    if worst == "g_stability":
+        advice += f": {failing}"
     out = [_header(run), ""]
     out += [
         "## No design met the constraints",
@@ -350,8 +362,8 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
         "",
         md_table(binding, "constraint"),
         "",
-        f"**What to try next:** {ADVICE.get(worst, 'search longer')}.{more} This run searched "
-        f"{done} generations of {a.population}; `configs/quick.toml` searches 100 of 100 and "
+        f"**What to try next:** {advice}.{more} This run searched "
+        f"{done} generation{'' if done == 1 else 's'} of {a.population}; `configs/quick.toml` searches 100 of 100 and "
         "finds feasible designs on the DIPC.",
         "",
         "## The least-violating members, re-simulated",
