@@ -363,8 +363,8 @@ def failed_markdown(run: Run, members: pd.DataFrame, tuned: list[Response], file
         md_table(binding, "constraint"),
         "",
         f"**What to try next:** {advice}.{more} This run searched "
-        f"{done} generation{'' if done == 1 else 's'} of {a.population}; `configs/quick.toml` searches 100 of 100 and "
-        "finds feasible designs on the DIPC.",
+        f"{done} generation{'' if done == 1 else 's'} of {a.population}; "
+        "`configs/quick.toml` searches 100 of 100 and finds feasible designs on the DIPC.",
         "",
         "## The least-violating members, re-simulated",
         "",
