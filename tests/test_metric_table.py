@@ -109,7 +109,10 @@ def test_effort_step_is_the_tables_expressions_and_its_source_is_readable():
     for i, effort in enumerate(obj.EFFORT):
         assert effort.update.replace("acc", f"acc[{i}]") in source
     acc = tuple(float(i + 1) for i in range(len(obj.EFFORT)))
-    new = obj.effort_step(acc, 0.5, 1.0, 2.0, -1.0, 3.0, 1.0, -7.0)
-    # itau: 1 + 0.5 (1 * 1 + 2 * 3); umax: max(2, 1, 3); tv: 3 + 4; energy: 4 + 0.5 (1 + 9);
-    # late tv: 5 + 4; max |u'|: max(6, 7)
-    assert new == (4.5, 3.0, 7.0, 9.0, 9.0, 7.0)
+    new = obj.effort_step(acc, 0.5, 1.0, 2.0, -1.0, 3.0, 0.5, 1.0, -7.0)
+    # itau: 1 + 0.5 (1 * 1 + 2 * 3); umax: max(2, 1, 3); tv: 3 + 0.5 (the jump) + 4;
+    # energy: 4 + 0.5 (1 + 9); late tv: 5 + 0.5 + 4; max |u'|: max(6, 7)
+    assert new == (4.5, 3.0, 7.5, 9.0, 9.5, 7.0)
+    # Without a jump the variation rows are acc + du to the bit, as before the jump existed.
+    plain = obj.effort_step(acc, 0.5, 1.0, 2.0, -1.0, 3.0, 0.0, 1.0, -7.0)
+    assert plain == (4.5, 3.0, 7.0, 9.0, 9.0, 7.0)

@@ -138,6 +138,9 @@ def test_a_sampled_law_holds_u_over_each_period(engine, family):
     held = u[1:].reshape(-1, m)  # steps 1..m hold sample 0, m+1..2m sample 1, ...
     np.testing.assert_array_equal(held, held[:, :1].repeat(m, axis=1))
     assert np.unique(held[:, 0]).size > 10  # and it does change at the samples
+    # u's variation is its steps at the samples: tv_u counts them (it was 0 once).
+    steps = np.abs(np.diff(held[:, 0]))
+    np.testing.assert_allclose(out.metrics["tv_u"][0, 0], steps.sum(), rtol=1e-12)
     continuous = engine(plant, controller, gains, sc)
     assert out.metrics["itau"][0, 0] != continuous.metrics["itau"][0, 0]
 

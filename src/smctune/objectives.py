@@ -69,8 +69,9 @@ class Effort(NamedTuple):
     ``update`` is a Python expression of the new row value from the old one,
     ``acc``, and the step's ``hdt`` = (t1 - t0) / 2, ``t0``, ``t1`` (s), ``u0``,
     ``u1`` (the u the actuator delivers at t0 and t1), ``a0``, ``a1`` (their
-    magnitudes), ``du`` = abs(u1 - u0), ``late`` (1.0 in the horizon's second
-    half, else 0.0) and ``udot`` (u' at t0).  Plain arithmetic, ``abs`` and
+    magnitudes), ``du`` = abs(u1 - u0), ``jump`` (the |change| of u at t0: a
+    sampled-data law's step at its sample, else exactly 0.0), ``late`` (1.0 in
+    the horizon's second half, else 0.0) and ``udot`` (u' at t0).  Plain arithmetic, ``abs`` and
     ``np.maximum`` only: it runs on arrays in the reference engine and on one
     lane's floats in the compiled one, in the same order.  ``finish`` makes the
     archive's column from the row after the last step, ``finish(acc, n_steps,
@@ -89,9 +90,10 @@ class Effort(NamedTuple):
 EFFORT = (
     Effort("itau", "acc + hdt * (t0 * a0 + t1 * a1)"),  # the trapezoid of t |u|, as trapezoid()
     Effort("umax", "np.maximum(np.maximum(acc, a0), a1)"),  # a0 too: an algebraic law's u(0)
-    Effort("tv_u", "acc + du"),
+    # A continuous u has jump = 0.0, and acc + 0.0 + du is acc + du to the bit.
+    Effort("tv_u", "acc + jump + du"),
     Effort("energy_u", "acc + hdt * (u0 * u0 + u1 * u1)"),
-    Effort("chatter_u", "acc + late * du", finish=chatter),  # the second half's variation
+    Effort("chatter_u", "acc + late * (jump + du)", finish=chatter),  # second half's variation
     Effort("udot_max", "np.maximum(acc, abs(udot))", needs_udot=True),
 )
 EFFORT_METRICS = tuple(e.name for e in EFFORT)
@@ -104,7 +106,7 @@ def metric_names(coordinates) -> list[str]:
 
 
 def make_effort_step(efforts: tuple[Effort, ...]) -> Callable:
-    """``effort_step(acc, hdt, t0, t1, u0, u1, late, udot)``: the rows ``acc`` after one step.
+    """``effort_step(acc, hdt, t0, t1, u0, u1, jump, late, udot)``: the rows ``acc`` after a step.
 
     ``acc`` and the result are tuples with one value (or array) per row of
     ``efforts``.  The function is written from the table's expressions, so that
@@ -115,7 +117,7 @@ def make_effort_step(efforts: tuple[Effort, ...]) -> Callable:
     updates = [re.sub(r"\bacc\b", f"acc[{i}]", e.update) for i, e in enumerate(efforts)]
     rows = "".join(f"        {update},\n" for update in updates)
     source = (
-        "def effort_step(acc, hdt, t0, t1, u0, u1, late, udot):\n"
+        "def effort_step(acc, hdt, t0, t1, u0, u1, jump, late, udot):\n"
         "    a0, a1 = abs(u0), abs(u1)\n"
         "    du = abs(u1 - u0)\n"
         f"    return (\n{rows}    )\n"

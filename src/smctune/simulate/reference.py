@@ -139,7 +139,9 @@ def simulate(
         if noise is not None:  # the sensors' sample of this step, held over its stages
             la.nu = noise[scen[active], k]
         ratio_s = np.inf
+        jump = 0.0  # |change| of the delivered u at t: a sampled law's step, else none
         if m and k % m == 0:  # a sampling instant
+            u_before = u_all[active]
             if k:  # the law's own states, forward Euler over the period
                 z[active, 2 * n : n_rates] += (m * dt) * la.hold[3]
             if delay:  # the u sent `delay` samples ago reaches the actuator now
@@ -151,6 +153,9 @@ def simulate(
                 sent[active] = np.column_stack([u_law, sent[active, :-1]])
                 la.hold = (la.applied, udot_s, sig_s, rates_s)
             u_all[active] = la.hold[0]  # the new u holds from t on
+            if k:
+                sat = options.saturation
+                jump = np.abs(saturate(u_all[active], sat) - saturate(u_before, sat))
         za = z[active]
         d_a = D[scen[active]]
         with np.errstate(all="ignore"):  # failing elements are caught by check_state
@@ -184,7 +189,9 @@ def simulate(
         ud = udot[good] if la.law.HAS_UDOT else 0.0
         sat = options.saturation  # the effort metrics are of the u the actuator delivers
         ua_old, ua_new = saturate(u_old, sat), saturate(u_n, sat)
-        new = obj.effort_step(tuple(e[ia] for e in effort), hdt, t, t1, ua_old, ua_new, late, ud)
+        jump_a = jump[good] if np.ndim(jump) else jump
+        rows = tuple(e[ia] for e in effort)
+        new = obj.effort_step(rows, hdt, t, t1, ua_old, ua_new, jump_a, late, ud)
         for e, v in zip(effort, new, strict=True):
             e[ia] = v
         last_out[ia] = np.where((e_new > limits.settle_band).any(axis=1), t1, last_out[ia])

@@ -18,7 +18,7 @@ LANES = 32
 
 # Positions in a layout tuple (:func:`make_layout`).
 (ZA, ZS, KA, ROK, LIM_A, LIM_R, ALIVE, CODE, T_FAIL, FLAGS, MET, LANE_CONST, SCRATCH, TOTAL,
- N_COORD, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT, UH, RH) = range(25)  # fmt: skip
+ N_COORD, NZ, U_ROW, N_LANE, TIME, N_RATES, SIG, N_SIG, UDOT, UH, RH, JUMP) = range(26)  # fmt: skip
 # The metric rows after the n ITAE rows, in order: the effort rows of objectives.EFFORT
 # (each named by the metric it finishes into), then the last time outside the band and the
 # largest |position| after the settling deadline.
@@ -53,10 +53,12 @@ def make_layout(
         (written by its first stage).
     uh, rh : a sampled-data law's held u (1 row) and the rates of its
         n_states states (written by its sample).
+    jump : a sampled-data law's |change| of the delivered u at its last sample
+        (1 row), which the step that starts there adds to the variation metrics.
     lane_const : the n_lane per-element constants (gains and what depends only on them).
     scratch : n_scratch rows passed between a stage's loops.
     total : rows in all; then n (n_coord), nz, u_row, n_lane, time, n_rates, sig,
-        n_signals, udot, uh and rh.
+        n_signals, udot, uh, rh and jump.
     """
     n_rates = 2 * n + n_states
     nz = max(n_rates, u_row + 1)
@@ -74,8 +76,10 @@ def make_layout(
     udot = sig + n_signals
     uh = udot + 1
     rh = uh + 1
-    lane_const = rh + n_states
+    jump = rh + n_states
+    lane_const = jump + 1
     scratch = lane_const + n_lane
     total = scratch + n_scratch
     return (za, zs, ka, rok, lim_a, lim_r, alive, code, t_fail, flags, met, lane_const, scratch,
-            total, n, nz, u_row, n_lane, time, n_rates, sig, n_signals, udot, uh, rh)  # fmt: skip
+            total, n, nz, u_row, n_lane, time, n_rates, sig, n_signals, udot, uh, rh,
+            jump)  # fmt: skip

@@ -40,6 +40,7 @@ from smctune.simulate.compiled._layout import (
     ALIVE,
     CODE,
     FLAGS,
+    JUMP,
     LANE_CONST,
     LANES,
     LAST_OUT,
@@ -123,10 +124,11 @@ def _copy_row(dst, src):
 
 
 @njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat):
+def _finish_step(lay, w, t, t1, hdt, late, jumped, diverge_limit, band, deadline, usat):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
 
-    The effort metrics are of the u the actuator delivers, sat(u) within ``usat``.
+    The effort metrics are of the u the actuator delivers, sat(u) within ``usat``;
+    ``jumped``: the step starts at a sample, where u changed by the jump row.
 
     Status as :func:`smctune.simulate.reference.check_state` (singular >
     diverged > angle > rail: a singular law causes whatever else fails in
@@ -142,7 +144,7 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat):
     flags = lay[FLAGS] * L
     f_bad, f_ang, f_rail, f_out = flags, flags + L, flags + 2 * L, flags + 3 * L
     peak = flags + 4 * L
-    u_row, udot = lay[U_ROW] * L, lay[UDOT] * L
+    u_row, udot, jmp = lay[U_ROW] * L, lay[UDOT] * L, lay[JUMP] * L
     for i in range(5 * L):
         w[flags + i] = 0.0
     for j in range(2 * n):
@@ -177,7 +179,8 @@ def _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat):
         n_alive += 1 if good else 0
         old = effort_rows(w, m + p, L)
         u0, u1 = saturate(w[za + u_row + p], usat), saturate(w[zs + u_row + p], usat)
-        new = effort_step(old, hdt, t, t1, u0, u1, late, w[udot + p])
+        jump = w[jmp + p] if jumped else 0.0
+        new = effort_step(old, hdt, t, t1, u0, u1, jump, late, w[udot + p])
         for r in range(N_EFFORT_ROWS):
             w[m + r * L + p] = new[r] if good else old[r]
         last = w[m + LAST_OUT * L + p]
@@ -287,7 +290,9 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
         nu = NU[s, k] if noisy else NU[0, 0]
         for p in range(L):
             w[rok + p] = 1.0
-        if held and k % period == 0:  # a sample: one first stage, nothing integrated
+        sample = held and k % period == 0
+        if sample:  # a sample: one first stage, nothing integrated
+            _copy_rows(w, lay[JUMP] * L, za + lay[U_ROW] * L, 1)  # the u delivered until now
             if delayed:
                 _restore_law_u(lay, w, k)
             _advance_held(lay, w, k, period * dt)
@@ -304,6 +309,7 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
                 _send_finish(lay, w)
             if lay[U_ROW] >= lay[N_RATES]:  # a computed u: held from t on
                 _copy_rows(w, za + lay[U_ROW] * L, lay[UH] * L, 1)
+            _jump(lay, w, usat)
         # RK4 with the reference's stage times and operation order.
         _copy_rows(w, zs, za, lay[NZ])
         d1, d2, d3 = D[s, 2 * k], D[s, 2 * k + 1], D[s, 2 * k + 2]
@@ -320,10 +326,24 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
-        n_alive = _finish_step(lay, w, t, t1, hdt, late, diverge_limit, band, deadline, usat)
+        jumped = sample and k > 0  # at k = 0 nothing was delivered before
+        n_alive = _finish_step(
+            lay, w, t, t1, hdt, late, jumped, diverge_limit, band, deadline, usat
+        )
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
+
+
+@njit(inline="always")
+def _jump(lay, w, usat):
+    """After a sample: the jump row, which held the u delivered before it, becomes
+    |sat(u now) - sat(u before)|, the step of the delivered u at the sample.
+    """
+    L = LANES
+    jmp, u = lay[JUMP] * L, (lay[ZA] + lay[U_ROW]) * L
+    for p in range(L):
+        w[jmp + p] = abs(saturate(w[u + p], usat) - saturate(w[jmp + p], usat))
 
 
 @njit(inline="always")
