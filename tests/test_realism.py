@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from conftest import scenarios_for, stabilising_asmc
+from conftest import ROOT, scenarios_for, stabilising_asmc
 from smctune import config
 from smctune import status as st
 from smctune.controllers import CONTROLLERS
@@ -233,3 +233,14 @@ def test_bad_realism_keys_get_one_line_errors(data, where):
         config.validate(data, "cfg.toml")
     message = str(err.value)
     assert message.startswith(f"cfg.toml: {where}") and "\n" not in message, message
+
+
+def test_a_run_of_a_sampled_law_digests_its_metrics_version(monkeypatch):
+    """A sampled run made when tv_u and chatter_u missed the samples' steps (version 1) no
+    longer matches its digest, so resume refuses it; a continuous run keeps its digest."""
+    quick = ROOT / "configs" / "quick.toml"
+    sampled, continuous = config.load(quick, ["controller.period=0.004"]), config.load(quick)
+    now = sampled.digest(), continuous.digest()
+    monkeypatch.setattr(config, "SAMPLED_METRICS_VERSION", 1)
+    assert sampled.digest() != now[0]
+    assert continuous.digest() == now[1]

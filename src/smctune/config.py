@@ -375,6 +375,9 @@ SEARCH_VERSION = 2
 # The zero-dynamics check on mismatched plants: 2 follows the loop the law's nominal terms
 # enforce (A_true - b_true K_nominal); 1 took the surface's sliding dynamics on the true plant.
 ZERO_DYNAMICS_VERSION = 2
+# A sampled-data law's variation metrics: 2 counts u's steps at the samples (tv_u, chatter_u);
+# 1 counted none, so they were 0.
+SAMPLED_METRICS_VERSION = 2
 
 
 class AlgorithmConfig(Section):
@@ -586,7 +589,8 @@ class Config(Section):
         digest :data:`SEARCH_VERSION`; ``nsga2`` runs, which do not read it,
         digest an unset ``crossover_ratio`` as 1.0, its default before version 2.
         Runs with mismatched plants digest :data:`ZERO_DYNAMICS_VERSION`, so one
-        made under the former check is refused on resume.
+        made under the former check is refused on resume; runs of a sampled law digest
+        :data:`SAMPLED_METRICS_VERSION` likewise.
         """
         data = self.model_dump(mode="json", exclude={"execution", "archive"})
         data["algorithm"].pop("generations")
@@ -598,6 +602,8 @@ class Config(Section):
             data["search_version"] = SEARCH_VERSION
         if self.scenario.perturbation:  # true plants: their zero-dynamics check changed
             data["zero_dynamics_version"] = ZERO_DYNAMICS_VERSION
+        if self.controller.period is not None:  # its tv_u and chatter_u changed
+            data["sampled_metrics_version"] = SAMPLED_METRICS_VERSION
         for section in ("objectives", "constraints"):  # a CVaR level matters only for cvar
             if data[section]["aggregate"] != "cvar":
                 data[section].pop("cvar_level")
