@@ -2,6 +2,7 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -110,21 +111,19 @@ def interrupt_run(cfg, run: Path, gen: int, *args, sig=None):
     """Run ``tune --config cfg`` as run ``run`` and stop it once generation ``gen`` is
     committed; returns its exit code and stderr.
 
-    ``sig=None``: a crash (``os._exit``, smctune.faults) at the first write of generation
-    ``gen + 1``, whatever the machine's speed; else the signal ``sig``, sent once the
-    manifest says ``gen`` (the run's generations must be slow enough for it to land).
+    The stop comes at the first write of generation ``gen + 1``, whatever the machine's
+    speed (smctune.faults): ``sig=None``, a crash (``os._exit``); ``sig=SIGINT``, a real
+    SIGINT that the process sends itself there, as a Ctrl-C at that moment.
     """
-    if sig is None:
-        stop = f"write {run.name}/generations/gen_{gen + 1:06d}.parquet"
-        env = {"SMCTUNE_FAULT_ROOT": str(run.parent), "SMCTUNE_FAULT_AT": stop}
-        out = tune("--config", cfg, "--run-id", run.name, "--quiet", *args, check=False, env=env)
-        assert generations_done(run) == gen, out.stderr
-        return out.returncode, out.stderr
-    proc = start_tune("--config", cfg, "--run-id", run.name, "--quiet", *args)
-    wait_for_generation(run, gen, proc)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    return proc.returncode, err.decode()
+    if sig not in (None, signal.SIGINT):
+        raise ValueError(f"interrupt_run: no deterministic stop for {sig!r}")
+    stop = f"write {run.name}/generations/gen_{gen + 1:06d}.parquet"
+    env = {"SMCTUNE_FAULT_ROOT": str(run.parent), "SMCTUNE_FAULT_AT": stop}
+    if sig is not None:
+        env["SMCTUNE_FAULT_MODE"] = "sigint"
+    out = tune("--config", cfg, "--run-id", run.name, "--quiet", *args, check=False, env=env)
+    assert generations_done(run) == gen, out.stderr
+    return out.returncode, out.stderr
 
 
 def archive_bytes(run: Path) -> dict[str, bytes]:

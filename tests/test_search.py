@@ -40,10 +40,9 @@ def test_same_seed_gives_bit_identical_archives(tmp_path):
 @pytest.mark.subprocess
 @pytest.mark.parametrize("sig", [None, signal.SIGINT], ids=["crash", "SIGINT"])
 def test_killed_run_resumes_bit_identical(tmp_path, sig):
-    """A crash right after generation 3's commit (deterministic), or a real Ctrl-C: the
-    reference engine's generations are slow enough for the signal to land mid-run."""
-    engine = "compiled" if sig is None else "reference"
-    cfg = write_tiny(tmp_path, generations=6, engine=engine, t_final=0.5)
+    """A crash right after generation 3's commit, or a real SIGINT there (the process
+    sends it itself at that write point, so it lands mid-run on any machine)."""
+    cfg = write_tiny(tmp_path, generations=6, t_final=0.5)
     tune("--config", cfg, "--run-id", "whole", "--quiet")
     run = tmp_path / "runs" / "cut"
     code, err = interrupt_run(cfg, run, 3, sig=sig)

@@ -17,7 +17,9 @@ for a process by environment variables, read once at import:
     SMCTUNE_FAULT_AT    1-based number of the point to stop at, or its name (the first
                         point of that name; unset: count only)
     SMCTUNE_FAULT_MODE  ``exit`` (default): ``os._exit(EXIT_CODE)`` there, a crash;
-                        ``power``: a power loss there (below), then the same exit
+                        ``power``: a power loss there (below), then the same exit;
+                        ``sigint``: the process sends itself a real SIGINT there (a
+                        Ctrl-C at that point, whatever the machine's speed)
     SMCTUNE_FAULT_LOG   file to which each counted point's name is appended, a line
                         each (the counting pass)
 
@@ -33,16 +35,19 @@ model: recovery never trusts them blindly.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import time
 from pathlib import Path
 
 EXIT_CODE = 86  # the exit code of a process stopped at its point
+MODES = ("exit", "power", "sigint")
 
 
 class _Armed:
     def __init__(self, root, at, mode, log):
-        if mode not in ("exit", "power"):
-            raise ValueError(f"fault mode: expected exit or power (got {mode!r})")
+        if mode not in MODES:
+            raise ValueError(f"fault mode: expected one of {', '.join(MODES)} (got {mode!r})")
         self.root = Path(root).resolve()
         self.at, self.mode, self.log = at, mode, log
         self.names: list[str] = []  # the points passed, in order
@@ -84,6 +89,13 @@ class _Armed:
                     fh.truncate(0)
         k = len(self.names)
         print(f"smctune: fault injected at point {k}: {name}", file=sys.stderr, flush=True)
+        if self.mode == "sigint":
+            os.kill(os.getpid(), signal.SIGINT)
+            # The handler's KeyboardInterrupt comes at the next bytecode (another thread may
+            # have taken the signal): wait for it here, before the operation.
+            for _ in range(1000):
+                time.sleep(0.01)
+            raise RuntimeError(f"fault point {name}: SIGINT sent, no KeyboardInterrupt came")
         os._exit(EXIT_CODE)
 
 
