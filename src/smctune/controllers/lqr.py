@@ -68,9 +68,11 @@ def feedback_max_re(A: np.ndarray, b: np.ndarray, K: np.ndarray) -> np.ndarray:
 FASTEST = 500.0  # 1/s: the fastest mode of a seed design (|lambda| dt = 0.5 at dt = 1 ms)
 
 
-def moderate_weights(n2: int, count: int, rng) -> np.ndarray:
-    """``count`` weight rows (q1..q2n, r): q_i within a decade of 1, r from 1 to 100."""
-    lo, hi = [-1.0] * n2 + [0.0], [1.0] * n2 + [2.0]
+def box_weights(n2: int, count: int, rng) -> np.ndarray:
+    """``count`` weight rows (q1..q2n, r), log-uniform in the ``lqr`` family's default box."""
+    box = LQR().default_bounds(n2 // 2)
+    names = [f"q{i + 1}" for i in range(n2)] + ["r"]
+    lo, hi = (np.log10([box[v][k] for v in names]) for k in (0, 1))
     return 10.0 ** rng.uniform(lo, hi, (count, n2 + 1))
 
 
@@ -78,7 +80,7 @@ def seed_gains(A, b, weights) -> list[tuple[np.ndarray, np.ndarray]]:
     """(weights, K) of the weight rows whose LQR loop's fastest mode is under :data:`FASTEST`.
 
     Seeds for the initial population: the corners of the ``lqr`` box give gains whose loops
-    are stiff (modes RK4 at dt = 1 ms cannot follow) or that let a far initial state fall.
+    are stiff (modes RK4 at dt = 1 ms cannot follow).
     """
     n2 = len(b)
     out = []
@@ -169,16 +171,16 @@ u = -K x   (A, b: the nominal plant linearised at its equilibrium)
         return feedback_max_re(*true, K)
 
     def linear_designs(self, plant, lo, hi, count, rng):
-        """Moderate diagonal designs (:func:`moderate_weights`; ρ = 0 in the Cholesky form)
-        inside [lo, hi] whose loops RK4 follows: the same seeds as ``sf``'s, so that both
-        forms of linear feedback start alike.
+        """Diagonal designs from the default box (:func:`box_weights`; ρ = 0 in the Cholesky
+        form) inside [lo, hi] whose loops RK4 follows (:func:`seed_gains`): the same seeds as
+        ``sf``'s, so that every form of linear feedback starts alike.
         """
         from smctune.plants.linear import linearise
 
         A, b = linearise(plant)
         n2 = len(b)
         designs = []
-        for w, _ in seed_gains(A, b, moderate_weights(n2, 20 * count, rng)):
+        for w, _ in seed_gains(A, b, box_weights(n2, 20 * count, rng)):
             rho = np.zeros(len(self._correlations(plant.n)) if self.weights == "cholesky" else 0)
             g = np.r_[w[:n2], rho, w[n2]]
             if (g >= lo).all() and (g <= hi).all():

@@ -20,10 +20,9 @@ import numpy as np
 
 from smctune.controllers.base import Controller, Law, Signals
 from smctune.controllers.lqr import (
-    LQR,
+    box_weights,
     feedback_max_re,
     lqr_gain,
-    moderate_weights,
     seed_gains,
     state_feedback_law,
 )
@@ -52,19 +51,11 @@ def _lqr_designs(A, b, weights: np.ndarray) -> list[np.ndarray]:
     return gains
 
 
-def _weight_draws(n2: int, count: int, rng) -> np.ndarray:
-    """Rows (q1..q2n, r), ``count`` of them, log-uniform in the ``lqr`` family's default box."""
-    box = LQR().default_bounds(n2 // 2)
-    names = [f"q{i + 1}" for i in range(n2)] + ["r"]
-    lo, hi = (np.log10([box[v][k] for v in names]) for k in (0, 1))
-    return 10.0 ** rng.uniform(lo, hi, (count, n2 + 1))
-
-
 @functools.cache
 def _lqr_spread(A_bytes: bytes, b_bytes: bytes, n2: int) -> tuple[tuple[float, float], ...]:
     A = np.frombuffer(A_bytes).reshape(n2, n2)
     b = np.frombuffer(b_bytes)
-    gains = _lqr_designs(A, b, _weight_draws(n2, DRAWS, np.random.default_rng(0)))
+    gains = _lqr_designs(A, b, box_weights(n2, DRAWS, np.random.default_rng(0)))
     low, high = np.percentile(np.array(gains), [5.0, 95.0], axis=0)
     return tuple((_outward(a, False), _outward(z, True)) for a, z in zip(low, high, strict=True))
 
@@ -109,11 +100,11 @@ u = -K x = -(K1 x1 + K2 x1' + ... + K2n xn')
         return self.zero_dynamics(*true, gains)
 
     def linear_designs(self, plant, lo, hi, count, rng):
-        """LQR gains of moderate weights inside [lo, hi] whose loops RK4 follows: the seeds of
-        the ``lqr`` family (:func:`~smctune.controllers.lqr.seed_gains`).
+        """LQR gains from the ``lqr`` family's box inside [lo, hi] whose loops RK4 follows:
+        the seeds of that family (:func:`~smctune.controllers.lqr.seed_gains`).
         """
         from smctune.plants.linear import linearise
 
         A, b = linearise(plant)
-        seeds = seed_gains(A, b, moderate_weights(len(b), 20 * count, rng))
+        seeds = seed_gains(A, b, box_weights(len(b), 20 * count, rng))
         return [K for _, K in seeds if (K >= lo).all() and (K <= hi).all()][:count]
