@@ -372,6 +372,29 @@ def stand_in_member(row, validation):
     )
 
 
+def test_readme_gives_each_resimulations_status_and_failure_time():
+    """A re-simulation that fails has integrals over [0, t_fail] only (its ITAE can look
+    better than the tuned one's), so the table leads with status and t_fail."""
+    import pandas as pd
+
+    from smctune.export import readme
+    from smctune.plants import PLANTS
+
+    program = program_for(PLANTS["dipc"](), CONTROLLERS["lqr"](), SAMPLED)
+    member = stand_in_member(row=0, validation=None)
+    member.metrics = pd.Series({"status": "ok", "t_fail": float("nan"), "itae_x": 1.5})
+    member.run_period_steps = 0  # tuned in continuous time: the sampled column is shown
+    sampled = pd.Series({"status": "angle", "t_fail": 0.439, "itae_x": 0.043})
+    text = readme.text(program, member, "c", "double", sampled=sampled)
+    rows = [line for line in text.splitlines() if line.startswith("| ")]
+    assert rows[:4] == [
+        "| metric | as tuned | sampled every 0.004 s |",
+        "| status | ok | angle |",
+        "| t_fail | - | 0.439 |",
+        "| itae_x | 1.5 | 0.043 |",
+    ]
+
+
 def test_readme_of_a_law_with_a_remedy_says_so():
 
     from smctune.export import readme

@@ -24,7 +24,10 @@ def _metrics_table(columns: dict[str, pd.Series], names: list[str]) -> list[str]
         cells = []
         for h in heads:
             v = columns[h].get(name, math.nan)
-            cells.append(str(v) if isinstance(v, str) else f"{float(v):.4g}")
+            if isinstance(v, str):
+                cells.append(v)
+            else:  # a survivor's t_fail is NaN
+                cells.append("-" if math.isnan(float(v)) else f"{float(v):.4g}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
@@ -110,7 +113,10 @@ def text(
         f"`{program.measurement}`.",
         "",
     ]
-    names = [*member.run.objectives, "itau", "umax", "tv_u", "settling_time", "final_error"]
+    # status and t_fail first: a failed re-simulation's integrals cover [0, t_fail] only, so
+    # its ITAE can look better than the tuned one's.
+    names = ["status", "t_fail", *member.run.objectives, "itau", "umax", "tv_u"]
+    names += ["settling_time", "final_error"]
     names = [n for n in names if n in member.metrics.index]
     columns = {"as tuned": member.metrics}
     if sampled is not None:

@@ -72,7 +72,7 @@ def resimulated(
     adaptive = growth_too and growth.has_adaptive_gain(setup.controller)
     result = evaluation.per_scenario(setup, member.gains[None], record=adaptive)
     res = evaluation.aggregate(setup, result)
-    row = {k: float(v[0]) for k, v in res.items() if k not in ("status", "t_fail")}
+    row = {k: float(v[0]) for k, v in res.items() if k != "status"}
     row["status"] = st.NAMES[int(res["status"][0])]
     return pd.Series(row), growth.adaptive_growth(result) if adaptive else None
 
