@@ -162,6 +162,21 @@ def small_x0(plant):
     return 0.1 * np.asarray(plant.x0, dtype=float) + np.r_[0.02, np.zeros(2 * plant.n - 1)]
 
 
+def moderate_linear_designs(plant, controller, count, rng, lo=None, hi=None):
+    """Up to ``count`` decision vectors of ``lqr`` (either form) or ``sf`` from LQR designs of
+    moderate weights (q_i within a decade of 1, r from 1 to 100), inside [lo, hi] (default:
+    the family's space without a plant).  Well-behaved loops for the engine and export tests,
+    which the search's seeds from the whole ``lqr`` box need not be (on the Furuta pendulum
+    many of those fall from x0 within 25 ms).
+    """
+    if lo is None:
+        space = controller.space(plant.n)
+        lo, hi = np.array(space.lower), np.array(space.upper)
+    n2 = 2 * plant.n
+    weights = 10.0 ** rng.uniform([-1.0] * n2 + [0.0], [1.0] * n2 + [2.0], (20 * count, n2 + 1))
+    return controller.designs_from_weights(plant, lo, hi, weights, count)
+
+
 def stabilising_asmc(plant, k=1.0, xi=10.0, beta=1.0, weights=None):
     """ASMC gains whose sliding surface comes from a design on the linearisation.
 

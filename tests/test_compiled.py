@@ -24,7 +24,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import asmc, assert_identical, mixed_asmc, scenarios_for, small_x0
+from conftest import (
+    asmc,
+    assert_identical,
+    mixed_asmc,
+    moderate_linear_designs,
+    scenarios_for,
+    small_x0,
+)
 from smctune import status as st
 from smctune.plants import PLANTS
 from smctune.simulate import ControllerOptions, Limits, get_engine
@@ -83,7 +90,10 @@ def gains_for(plant, controller, count=10, seed=0):
     rng = np.random.default_rng(seed)
     space = controller.space(plant.n)
     lo, hi = np.array(space.lower), np.array(space.upper)
-    designs = controller.linear_designs(plant, lo, hi, 2, rng)
+    if hasattr(controller, "designs_from_weights"):  # linear feedback: well-behaved loops
+        designs = moderate_linear_designs(plant, controller, 2, rng, lo, hi)
+    else:
+        designs = controller.linear_designs(plant, lo, hi, 2, rng)
     draws = space.to_gains(rng.uniform(*space.search_bounds(), (count, len(lo))))
     return np.vstack([*designs, draws])
 

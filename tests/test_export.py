@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conftest import scenarios_for, stabilising_asmc
+from conftest import moderate_linear_designs, scenarios_for, stabilising_asmc
 from smctune.controllers import CONTROLLERS
 from smctune.export import c as c_target
 from smctune.export import python as py_target
@@ -39,8 +39,10 @@ def member_gains(plant, controller):
         return stabilising_asmc(plant)
     if controller.name == "lqr":
         return np.r_[np.ones(2 * plant.n), 100.0]
-    space = controller.space(plant.n)
     rng = np.random.default_rng(0)
+    if hasattr(controller, "designs_from_weights"):  # sf: a moderate LQR design's K
+        return moderate_linear_designs(plant, controller, 1, rng)[0]
+    space = controller.space(plant.n)
     lo, hi = np.array(space.lower), np.array(space.upper)
     return controller.linear_designs(plant, lo, hi, 1, rng)[0]
 

@@ -175,12 +175,19 @@ u = -K x   (A, b: the nominal plant linearised at its equilibrium)
         form) inside [lo, hi] whose loops RK4 follows (:func:`seed_gains`): the same seeds as
         ``sf``'s, so that every form of linear feedback starts alike.
         """
+        weights = box_weights(2 * plant.n, 20 * count, rng)
+        return self.designs_from_weights(plant, lo, hi, weights, count)
+
+    def designs_from_weights(self, plant, lo, hi, weights, count):
+        """Up to ``count`` decision vectors inside [lo, hi] from weight rows (q1..q2n, r)
+        (m, 2n + 1), those whose LQR loop RK4 follows, in order.
+        """
         from smctune.plants.linear import linearise
 
         A, b = linearise(plant)
         n2 = len(b)
         designs = []
-        for w, _ in seed_gains(A, b, box_weights(n2, 20 * count, rng)):
+        for w, _ in seed_gains(A, b, weights):
             rho = np.zeros(len(self._correlations(plant.n)) if self.weights == "cholesky" else 0)
             g = np.r_[w[:n2], rho, w[n2]]
             if (g >= lo).all() and (g <= hi).all():

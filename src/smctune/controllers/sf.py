@@ -103,8 +103,15 @@ u = -K x = -(K1 x1 + K2 x1' + ... + K2n xn')
         """LQR gains from the ``lqr`` family's box inside [lo, hi] whose loops RK4 follows:
         the seeds of that family (:func:`~smctune.controllers.lqr.seed_gains`).
         """
+        weights = box_weights(2 * plant.n, 20 * count, rng)
+        return self.designs_from_weights(plant, lo, hi, weights, count)
+
+    def designs_from_weights(self, plant, lo, hi, weights, count):
+        """Up to ``count`` gains inside [lo, hi]: the LQR gains of weight rows (q1..q2n, r)
+        (m, 2n + 1) whose loops RK4 follows, in order.
+        """
         from smctune.plants.linear import linearise
 
         A, b = linearise(plant)
-        seeds = seed_gains(A, b, box_weights(len(b), 20 * count, rng))
+        seeds = seed_gains(A, b, weights)
         return [K for _, K in seeds if (K >= lo).all() and (K <= hi).all()][:count]
