@@ -446,3 +446,18 @@ def test_sigkill_at_start_and_after_a_commit_loses_nothing(tmp_path, whole):
     assert [int(g) for g in sums[0::2]] == list(range(7))
     manifest = RunDir(run).read_manifest()
     assert manifest["status"] == "complete" and manifest["generations_done"] == 6
+
+
+def test_a_sigint_fault_runs_the_sigint_handler_at_its_point(tmp_path):
+    """Mode sigint: the point sends a real SIGINT and its handler raises right there, on every
+    call (never later, where a finaliser could swallow it)."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    faults.arm(tmp_path, at=2, mode="sigint")
+    try:
+        faults.point("write", tmp_path / "a")  # point 1 passes
+        with pytest.raises(KeyboardInterrupt):
+            faults.point("write", tmp_path / "b")
+    finally:
+        names = faults.disarm()
+        signal.signal(signal.SIGINT, before)
+    assert names == ["write a", "write b"]

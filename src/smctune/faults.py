@@ -18,8 +18,9 @@ for a process by environment variables, read once at import:
                         point of that name; unset: count only)
     SMCTUNE_FAULT_MODE  ``exit`` (default): ``os._exit(EXIT_CODE)`` there, a crash;
                         ``power``: a power loss there (below), then the same exit;
-                        ``sigint``: the process sends itself a real SIGINT there (a
-                        Ctrl-C at that point, whatever the machine's speed)
+                        ``sigint``: the process sends itself a real SIGINT there and
+                        runs its handler at that point (a Ctrl-C there, whatever the
+                        machine's speed)
     SMCTUNE_FAULT_LOG   file to which each counted point's name is appended, a line
                         each (the counting pass)
 
@@ -37,7 +38,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
-import time
+import threading
 from pathlib import Path
 
 EXIT_CODE = 86  # the exit code of a process stopped at its point
@@ -90,13 +91,29 @@ class _Armed:
         k = len(self.names)
         print(f"smctune: fault injected at point {k}: {name}", file=sys.stderr, flush=True)
         if self.mode == "sigint":
-            os.kill(os.getpid(), signal.SIGINT)
-            # The handler's KeyboardInterrupt comes at the next bytecode (another thread may
-            # have taken the signal): wait for it here, before the operation.
-            for _ in range(1000):
-                time.sleep(0.01)
-            raise RuntimeError(f"fault point {name}: SIGINT sent, no KeyboardInterrupt came")
+            _sigint_here()
+            raise RuntimeError(f"fault point {name}: SIGINT is ignored here, nothing stopped")
         os._exit(EXIT_CODE)
+
+
+def _sigint_here() -> None:
+    """A real SIGINT to this thread, taken here: the installed handler runs at this point.
+
+    Left to Python, the handler runs at some later bytecode, and there it may land in a
+    garbage-collector callback or a finaliser, whose exceptions are printed and dropped (a
+    fresh clone's run lost its interrupt that way).  So the signal is blocked, sent, taken
+    with sigwait, and the handler is called here, as Python would call it.
+    """
+    mask = {signal.SIGINT}
+    signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+    try:
+        signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+        signal.sigwait(mask)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
+    handler = signal.getsignal(signal.SIGINT)
+    if callable(handler):
+        handler(signal.SIGINT, sys._getframe(1))
 
 
 _armed: _Armed | None = None
