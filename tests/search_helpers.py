@@ -107,6 +107,10 @@ def wait_for_generation(run: Path, gen: int, proc, timeout=120.0):
         time.sleep(0.01)
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def interrupt_run(cfg, run: Path, gen: int, *args, sig=None):
     """Run ``tune --config cfg`` as run ``run`` and stop it once generation ``gen`` is
     committed; returns its exit code and stderr.
@@ -119,9 +123,13 @@ def interrupt_run(cfg, run: Path, gen: int, *args, sig=None):
         raise ValueError(f"interrupt_run: no deterministic stop for {sig!r}")
     stop = f"write {run.name}/generations/gen_{gen + 1:06d}.parquet"
     env = {"SMCTUNE_FAULT_ROOT": str(run.parent), "SMCTUNE_FAULT_AT": stop}
+    kw = {}
     if sig is not None:
         env["SMCTUNE_FAULT_MODE"] = "sigint"
-    out = tune("--config", cfg, "--run-id", run.name, "--quiet", *args, check=False, env=env)
+        # As from a terminal: a suite started in the background (nohup, `&`) ignores SIGINT,
+        # its children inherit that, and Python then installs no handler for it.
+        kw["preexec_fn"] = _default_sigint
+    out = tune("--config", cfg, "--run-id", run.name, "--quiet", *args, check=False, env=env, **kw)
     assert generations_done(run) == gen, out.stderr
     return out.returncode, out.stderr
 
