@@ -99,10 +99,11 @@ class _Armed:
 def _sigint_here() -> None:
     """A real SIGINT to this thread, taken here: the installed handler runs at this point.
 
-    Left to Python, the handler runs at some later bytecode, and there it may land in a
-    garbage-collector callback or a finaliser, whose exceptions are printed and dropped (a
-    fresh clone's run lost its interrupt that way).  So the signal is blocked, sent, taken
-    with sigwait, and the handler is called here, as Python would call it.
+    Left to Python, the handler runs at some later bytecode, which can be inside a
+    garbage-collector callback or a finaliser, whose exceptions are printed and dropped.  So
+    the signal is blocked, sent, taken with sigwait, and the handler is called here, as
+    Python would call it.  A process that inherited SIGINT ignored has no handler to call
+    (the caller then raises).
     """
     mask = {signal.SIGINT}
     signal.pthread_sigmask(signal.SIG_BLOCK, mask)

@@ -134,6 +134,7 @@ def simulate(
     active = np.arange(E)
     la = loop
     hdt = 0.5 * dt
+    sat = options.saturation  # the effort metrics are of the u the actuator delivers
     for k in range(N):
         t = k * dt
         if noise is not None:  # the sensors' sample of this step, held over its stages
@@ -154,7 +155,6 @@ def simulate(
                 la.hold = (la.applied, udot_s, sig_s, rates_s)
             u_all[active] = la.hold[0]  # the new u holds from t on
             if k:
-                sat = options.saturation
                 jump = np.abs(saturate(u_all[active], sat) - saturate(u_before, sat))
         za = z[active]
         d_a = D[scen[active]]
@@ -187,7 +187,6 @@ def simulate(
         itae[ia] = obj.trapezoid(itae[ia], hdt, t, t1, e_old, e_new)
         late = 1.0 if t >= late0 else 0.0
         ud = udot[good] if la.law.HAS_UDOT else 0.0
-        sat = options.saturation  # the effort metrics are of the u the actuator delivers
         ua_old, ua_new = saturate(u_old, sat), saturate(u_n, sat)
         jump_a = jump[good] if np.ndim(jump) else jump
         rows = tuple(e[ia] for e in effort)
