@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 CONFIG ?= configs/quick.toml
 
-.PHONY: tune test test-fast lint venv notebook claims robust robust-compare configs docs-tables constraints clean-venv
+.PHONY: tune test test-fast lint venv notebook claims robust robust-compare configs algorithm-tables docs-tables constraints clean-venv
 
 # The pinned set (constraints.txt): every dependency of '.[dev]', transitive ones included.
 $(STAMP): pyproject.toml constraints.txt
@@ -147,14 +147,35 @@ robust-compare: $(STAMP)
 	$(BIN)/tune tables
 
 # Every shipped config at its own budget, one run each (seed 1), recorded for docs/plants.md's
-# zoo and README's table of configs; paper.toml (P = 300, 7000 generations: hours) is left to
-# `make tune CONFIG=configs/paper.toml` (docs/performance.md).
-SHIPPED := quick dipc cartpole tipc crane furuta robust cartpole_robust
+# zoo, README's table of configs and README's full-run time (paper.toml: P = 300, 7000
+# generations).
+SHIPPED := quick dipc cartpole tipc crane furuta robust cartpole_robust paper
 configs: $(STAMP)
-	@echo "make configs: 8 searches at their own budgets, about 6 minutes on two cores"
+	@echo "make configs: 9 searches at their own budgets, about 15 minutes on two cores (paper.toml: 10 to 13)"
 	for c in $(SHIPPED); do rm -rf runs/configs_$$c; \
 	  $(BIN)/tune --config configs/$$c.toml --run-id configs_$$c --quiet || exit 1; done
 	$(BIN)/tune tables --record docs/data/configs $(foreach c,$(SHIPPED),runs/configs_$(c))
+	$(BIN)/tune tables
+
+# docs/algorithm.md's tables: the IGD of the search on pymoo's ZDT1, ZDT2 and DTLZ2 (every
+# setting, seeds 1..5), and three studies of quick.toml: MATLAB's operators against SBX/PM and
+# gamultiobj against nsga2 (10 seeds each), the initial sampling by the zero-dynamics margin
+# (3 seeds).
+STUDY = $(BIN)/tune study configs/quick.toml --quiet
+algorithm-tables: $(STAMP)
+	@echo "make algorithm-tables: 90 runs on pymoo's problems and 62 searches of quick.toml, about 25 minutes on two cores"
+	rm -rf runs/study_operators runs/study_variants runs/study_sampling docs/data/benchmarks \
+	  docs/data/study_operators docs/data/study_variants docs/data/study_sampling
+	$(BIN)/python -m smctune.reports.benchmark_rows --data docs/data/benchmarks --seeds 5
+	$(STUDY) --seeds 10 --vary algorithm.operators=matlab,matlab-scaled,sbx-pm \
+	  --run-id study_operators --data docs/data/study_operators
+	$(STUDY) --seeds 10 --vary algorithm.variant=gamultiobj,nsga2 \
+	  --run-id study_variants --data docs/data/study_variants
+	$(STUDY) --seeds 3 --vary algorithm.sampling=uniform,linearised \
+	  --vary constraints.zero_dynamics_margin=0.1,0.5 --run-id study_sampling \
+	  --data docs/data/study_sampling
+	cp runs/study_operators/report/study.png docs/figures/study_operators.png
+	cp runs/study_variants/report/study.png docs/figures/study_variants.png
 	$(BIN)/tune tables
 
 # Every docs table from its rows under docs/data/ (no run).

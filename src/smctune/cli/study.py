@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from smctune.cli import Parser
 from smctune.errors import BackendLost, UserError
@@ -55,6 +56,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--generations", type=int, metavar="G", help="every run to G generations")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument(
+        "--data",
+        metavar="DIR",
+        help="also write the raw rows that docs tables are made from into DIR (docs/data/...)",
+    )
+    p.add_argument(
         "--report",
         metavar="STUDY_DIR",
         help="only write the report of an existing study (into STUDY_DIR/report/)",
@@ -72,7 +78,7 @@ def main(argv: list[str]) -> int:
         if args.config is not None or given:
             extra = args.config if args.config is not None else given[0]
             raise UserError(f"tune study: --report takes only STUDY_DIR (got {extra} too)")
-        return _report(open_study(args.report), args.quiet)
+        return _report(open_study(args.report), args.quiet, args.data)
     if args.config is None:
         raise UserError("tune study: give CONFIG and --seeds N (or --report STUDY_DIR)")
     if args.seeds is None:
@@ -107,15 +113,21 @@ def main(argv: list[str]) -> int:
             file=sys.stderr,
         )
         return 130 if isinstance(stop, KeyboardInterrupt) else stop.exit_code
-    return _report(study, args.quiet)
+    return _report(study, args.quiet, args.data)
 
 
-def _report(study, quiet: bool) -> int:
+def _report(study, quiet: bool, data: str | None) -> int:
+    from smctune.reports.doc_tables import write_study_rows
+    from smctune.reports.study_measures import measure_study
     from smctune.reports.study_report import write_study_report
 
-    files = write_study_report(study)
+    measures = measure_study(study)
+    files = write_study_report(study, measures=measures)
+    rows = write_study_rows(Path(data), measures) if data is not None else []
     if not quiet:
         print(f"study {study.id}: {len(study.runs)} runs; report in {files[-1].parent}:")
         for f in files:
             print(f"  {f.name}")
+        if rows:
+            print(f"rows for docs tables in {rows[0].parent}")
     return 0

@@ -39,6 +39,7 @@ from smctune.analysis.compare import family as family_of
 from smctune.analysis.compare import median_range
 from smctune.analysis.provenance import commit, results_digest, today
 from smctune.analysis.validation import wilson
+from smctune.codegen.cache import digest
 from smctune.errors import UserError
 from smctune.io import write_text
 
@@ -50,6 +51,10 @@ GROUPS = {
     "robust_dipc": "make robust-compare",
     "robust_cartpole": "make robust-compare",
     "configs": "make configs",
+    "benchmarks": "make algorithm-tables",
+    "study_operators": "make algorithm-tables",
+    "study_variants": "make algorithm-tables",
+    "study_sampling": "make algorithm-tables",
 }
 META = "meta.json"
 MARKER = re.compile(
@@ -75,6 +80,16 @@ class Group:
         pairs = zip(rows["config_file"], rows["overrides"], strict=True)
         return [(str(self.root / f), json.loads(o)) for f, o in pairs]
 
+    def digest(self) -> str:
+        """Today's results digest of the group's runs.  A group of search settings on
+        pymoo's problems (``runs.csv`` with an ``algorithm`` column: each setting's resolved
+        AlgorithmConfig as JSON, no config file) digests the code and those settings.
+        """
+        runs = self.frames["runs"]
+        if "algorithm" in runs:
+            return digest([results_digest([]), *runs["algorithm"]])
+        return results_digest(self.runs)
+
 
 def write_table_data(folder: Path, frames: dict[str, pd.DataFrame]) -> list[Path]:
     """Write a group: each frame as ``<name>.csv`` and meta.json (commit, date, results digest).
@@ -95,7 +110,7 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> Path:
 def _write_meta(folder: Path, runs: pd.DataFrame) -> Path:
     """meta.json of a group whose runs are ``runs`` (config files as the runs gave them)."""
     group = Group(folder.name, {"runs": runs}, {}, Path.cwd())
-    meta = {"commit": commit(), "date": today(), "results_digest": results_digest(group.runs)}
+    meta = {"commit": commit(), "date": today(), "results_digest": group.digest()}
     path = folder / META
     write_text(path, json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return path
@@ -180,6 +195,28 @@ def record_runs(folder: Path, runs: Sequence) -> list[Path]:
                 "search_seconds": (ended - started).total_seconds(),
             }
         )
+    folder.mkdir(parents=True, exist_ok=True)
+    frame = pd.DataFrame(rows)
+    return [_write_csv(folder / "runs.csv", frame), _write_meta(folder, frame)]
+
+
+def write_study_rows(folder: Path, measures) -> list[Path]:
+    """Write a study's group (``tune study --data``): ``runs.csv``, one row per run with how
+    it was made, its setting, last generation, whether its final population is feasible,
+    its front's size, its final hypervolume(s) against the study's one reference (log10
+    objective space, :class:`~smctune.reports.study_measures.StudyMeasures`) and
+    ``first_feasible``, the first generation with a feasible member (-1: none); then
+    meta.json.
+    """
+    finals = measures.finals.set_index("run")
+    rows = []
+    for item, run in measures.runs:
+        history = measures.histories[item.folder]
+        feasible = history.loc[history["feasible"] > 0, "generation"]
+        final = finals.loc[item.folder].drop(["setting", "seed"]).to_dict()
+        first = int(feasible.iloc[0]) if len(feasible) else -1
+        mine = {"setting": item.setting.name, **final, "first_feasible": first}
+        rows.append({**_identity(run), **mine})
     folder.mkdir(parents=True, exist_ok=True)
     frame = pd.DataFrame(rows)
     return [_write_csv(folder / "runs.csv", frame), _write_meta(folder, frame)]
@@ -463,6 +500,97 @@ def configs(group: Group) -> list[str]:
     return _table([*head, "search time"], rows)
 
 
+def full_run(group: Group) -> list[str]:
+    """README's sentence on the paper's full setting: configs/paper.toml's search time."""
+    r = group.frames["runs"].set_index("config_file").loc["configs/paper.toml"]
+    return [
+        f"On this machine (2 cores) the paper's full setting, P = {r['population']} and "
+        f"{r['generations']} generations, took {r['search_seconds'] / 60:.1f} min; "
+        f"{r['feasible_last']} of its last {r['population']} members are feasible."
+    ]
+
+
+def igd(group: Group) -> list[str]:
+    """docs/algorithm.md's benchmark: the IGD range over the seeds of each setting on each
+    of pymoo's problems, and its range as a multiple of stock NSGA-II's on the same seed.
+    """
+    from smctune.analysis.benchmarks import GENERATIONS, PROBLEMS, P, cell
+
+    rows = group.frames["igd"]
+    seeds = sorted(set(rows["seed"]))
+
+    def values(setting: str, problem: str) -> list[float]:
+        mine = rows[(rows["setting"] == setting) & (rows["problem"] == problem)]
+        return mine.sort_values("seed")["igd"].astype(float).tolist()
+
+    settings = list(dict.fromkeys(rows["setting"]))
+    stock = {p: values(STOCK, p) for p in PROBLEMS}
+    lines = [[STOCK, *(f"{min(v):.2g}–{max(v):.2g}" for v in stock.values())]]
+    for s in settings[1:]:
+        lines.append([s, *(cell(values(s, p), stock[p]) for p in PROBLEMS)])
+    head = f"P = {P}, {GENERATIONS} generations, seeds {seeds[0]}–{seeds[-1]}"
+    return _table([head, *(p.upper() for p in PROBLEMS)], lines)
+
+
+# The setting name of pymoo's own NSGA2 in the benchmark's rows.
+STOCK = "stock NSGA-II"
+
+
+def _settings(group: Group) -> list[str]:
+    return list(dict.fromkeys(group.frames["runs"]["setting"]))
+
+
+def study_settings(group: Group) -> list[str]:
+    """A study (``tune study --data``): per setting its feasible runs, the median and
+    quartiles of the final hypervolume (numpy's linear quantiles) and the median front
+    size; then a two-sided Mann–Whitney test of every pair (Holm's correction when there
+    are several) with Vargha–Delaney's A12 = P(first > second).
+    """
+    from smctune.workflows.study_stats import pairwise_tests
+
+    runs = group.frames["runs"]
+    samples, rows = {}, []
+    for name in _settings(group):
+        mine = runs[runs["setting"] == name]
+        samples[name] = hv = mine["hypervolume"].to_numpy(float)
+        none = mine.loc[~mine["feasible"].astype(bool), "seed"].tolist()
+        feasible = f"{len(mine) - len(none)} of {len(mine)}"
+        if none:
+            feasible += f" (none with seed{'s' * (len(none) > 1)} {', '.join(map(str, none))})"
+        q1, median, q3 = np.percentile(hv, [25, 50, 75])
+        size = np.median(mine["front_size"].to_numpy(float))
+        rows.append([f"`{name}`", feasible, f"{median:.3g} [{q1:.3g}, {q3:.3g}]", f"{size:g}"])
+    head = ["setting", "feasible runs", "hypervolume, median [Q1, Q3]", "front size (median)"]
+    tests = pairwise_tests(samples)
+    p = "p Holm" if "p Holm" in tests else "p"
+    pairs = [
+        [f"`{r['A']}` vs `{r['B']}`", f"{r[p]:.2g}", f"{r['A12']:.2f}"] for _, r in tests.iterrows()
+    ]
+    return [*_table(head, rows), "", *_table(["pair", p, "A12"], pairs)]
+
+
+def first_feasible(group: Group) -> list[str]:
+    """A study of how soon a search finds a feasible design: per setting the first
+    generation with a feasible member, seed by seed, and the runs whose last population
+    holds one.
+    """
+    runs = group.frames["runs"]
+    rows = []
+    for name in _settings(group):
+        mine = runs[runs["setting"] == name].sort_values("seed")
+        firsts = ["none" if g < 0 else str(g) for g in mine["first_feasible"]]
+        ended = f"{int(mine['feasible'].astype(bool).sum())} of {len(mine)}"
+        rows.append([f"`{name}`", ", ".join(firsts), ended])
+    seeds = ", ".join(map(str, sorted(set(runs["seed"]))))
+    generations = int(runs["generations"].max())
+    head = [
+        "setting",
+        f"first feasible generation, seeds {seeds} (none: not by generation {generations})",
+        "feasible at the end",
+    ]
+    return _table(head, rows)
+
+
 def _claims(plant: str) -> dict[str, tuple[str, Callable[[Group], list[str]]]]:
     kinds = {"effort": effort, "convergence": convergence, "chattering": chattering}
     kinds["robustness"] = robustness
@@ -485,6 +613,11 @@ TABLES = {
     "readme_robust": ("robust", headline),
     "zoo": ("configs", zoo),
     "configs": ("configs", configs),
+    "readme_full_run": ("configs", full_run),
+    "algorithm_igd": ("benchmarks", igd),
+    "algorithm_operators": ("study_operators", study_settings),
+    "algorithm_variants": ("study_variants", study_settings),
+    "algorithm_sampling": ("study_sampling", first_feasible),
 }
 
 
@@ -493,7 +626,7 @@ TABLES = {
 
 @functools.cache
 def _today(data: Path, group: str) -> str:
-    return results_digest(read_group(data, group).runs)
+    return read_group(data, group).digest()
 
 
 def render(name: str, data: Path) -> str:

@@ -142,9 +142,13 @@ FILE_TEXT = {
 }
 
 
-def write_study_report(study: Study, out: Path | None = None) -> list[Path]:
-    """Measure the study and write study.md, study.png and study.csv; returns the files."""
-    m = measure_study(study)
+def write_study_report(
+    study: Study, out: Path | None = None, measures: StudyMeasures | None = None
+) -> list[Path]:
+    """Write study.md, study.png and study.csv of the study (measured here unless
+    ``measures`` is given); returns the files.
+    """
+    m = measure_study(study) if measures is None else measures
     out = study.path / OUT if out is None else Path(out)
     clear_outputs(out, "study.md")
     files: list[Path] = []
