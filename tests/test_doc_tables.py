@@ -154,3 +154,28 @@ def test_validate_writes_counts_and_joins_the_run_to_the_group(group, tmp_path):
     g = doc_tables.read_group(data.parent, "robust_dipc")
     assert list(g.frames["runs"]["run"]) == ["a7"] and len(g.frames["validation"]) == len(rows)
     assert g.meta["results_digest"] == doc_tables.results_digest(g.runs)
+
+
+def test_the_benchmark_rows_are_each_runs_igd_and_its_settings_are_digested(tmp_path, monkeypatch):
+    from smctune.analysis import benchmarks
+    from smctune.reports import benchmark_rows
+
+    monkeypatch.setattr(benchmarks, "GENERATIONS", 3)  # a short run: the rows, not the IGDs
+    monkeypatch.setattr(benchmarks, "PROBLEMS", ("zdt1",))
+    monkeypatch.setattr(benchmark_rows, "PROBLEMS", ("zdt1",))
+    benchmark_rows.main(["--data", str(tmp_path / "benchmarks"), "--seeds", "2"])
+    group = doc_tables.read_group(tmp_path, "benchmarks")
+    rows = group.frames["igd"]
+    assert list(dict.fromkeys(rows["setting"])) == [doc_tables.STOCK, *benchmarks.SETTINGS]
+    matlab = rows.query("setting == '`gamultiobj`, `matlab`' and seed == 2")["igd"].iloc[0]
+    assert matlab == benchmarks.igd("zdt1", {"operators": "matlab"}, 2)
+    table = doc_tables.igd(group)
+    assert table[0] == "| P = 100, 3 generations, seeds 1–2 | ZDT1 |"
+    assert "| `nsga2` | identical to stock |" in table  # nsga2 is pymoo's NSGA-II to the bit
+    stock = rows.query(f"setting == '{doc_tables.STOCK}'")["igd"]
+    assert f"| stock NSGA-II | {stock.min():.2g}–{stock.max():.2g} |" in table
+    # a setting's resolved AlgorithmConfig is digested: another default, another digest
+    assert group.meta["results_digest"] == group.digest()
+    runs = group.frames["runs"].copy()
+    runs.loc[1, "algorithm"] = runs.loc[1, "algorithm"].replace('"crossover_fraction":0.7', "")
+    assert doc_tables.Group("b", {"runs": runs}, {}).digest() != group.digest()

@@ -130,6 +130,34 @@ def test_the_report_gives_each_run_its_hypervolume_and_tests_the_settings(study)
         assert f"| {setting} | 7, 8 |" in md
 
 
+def test_study_data_holds_the_reports_rows_and_each_runs_first_feasible_generation(study, tmp_path):
+    from smctune.reports import doc_tables
+
+    argv = ["study", "--report", str(study), "--quiet", "--data", str(tmp_path / "study_x")]
+    assert cli_main(argv) == 0
+    group = doc_tables.read_group(tmp_path, "study_x")
+    rows = group.frames["runs"].set_index("run")
+    report = pd.read_csv(study / "report" / "study.csv").set_index("run")
+    assert list(rows.index) == FOLDERS
+    for column in ("setting", "seed", "generations", "feasible", "front_size", "hypervolume"):
+        assert list(rows[column]) == list(report[column]), column  # exactly, read back
+    for folder in FOLDERS:
+        gens = sorted((study / folder / "generations").glob("gen_*.parquet"))
+        firsts = [int(p.stem.split("_")[1]) for p in gens if pd.read_parquet(p)["feasible"].any()]
+        assert rows.loc[folder, "first_feasible"] == (firsts[0] if firsts else -1), folder
+        assert json.loads(rows.loc[folder, "overrides"])[-1].startswith("algorithm.seed=")
+    assert group.meta["results_digest"] == doc_tables.results_digest(group.runs)
+    # the table's statistics are the rows', recomputed
+    table = "\n".join(doc_tables.study_settings(group))
+    hv = rows.loc[rows["setting"] == "sampling=uniform", "hypervolume"].to_numpy(float)
+    q1, median, q3 = np.percentile(hv, [25, 50, 75])
+    assert "| `sampling=uniform` | " in table and f"{median:.3g} [{q1:.3g}, {q3:.3g}]" in table
+    p = mannwhitneyu(hv, rows.loc[rows["setting"] == "sampling=linearised", "hypervolume"]).pvalue
+    assert f"| `sampling=uniform` vs `sampling=linearised` | {p:.2g} |" in table
+    firsts = ", ".join("none" if g < 0 else str(g) for g in rows["first_feasible"][:2])
+    assert f"| `sampling=uniform` | {firsts} |" in "\n".join(doc_tables.first_feasible(group))
+
+
 def test_an_interrupted_study_resumes_to_the_uninterrupted_one(study, tiny, monkeypatch):
     config, runs = tiny
     calls = []
