@@ -167,8 +167,11 @@ def write_validation_rows(folder: Path, run, loop: str, validation) -> list[Path
 def record_runs(folder: Path, runs: Sequence) -> list[Path]:
     """Write a group of independent runs (``tune tables --record``): ``runs.csv``, one row per
     run with how it was made (config file and overrides), its plant and family, budget,
-    the feasible members of its last generation, its Pareto set's size, statuses, latest
-    settling time and largest final error, and the search's wall time; then meta.json.
+    the feasible members of its last generation, the first generation with a feasible
+    member and the first whose every member is feasible (-1: none), its Pareto set's size,
+    statuses, latest settling time of those that settle, how many have not settled by T
+    (settling time NaN or infinite), largest final error, how many members have unstable linearised zero
+    dynamics and the largest real part (1/s), and the search's wall time; then meta.json.
     """
     import datetime as dt
 
@@ -178,6 +181,9 @@ def record_runs(folder: Path, runs: Sequence) -> list[Path]:
         front = run.pareto
         plant = run.plant
         started, ended = (dt.datetime.fromisoformat(m[k]) for k in ("started", "ended"))
+        feasible = run.history.groupby("generation")["feasible"]
+        some, every = feasible.any(), feasible.all()
+        settled = front["settling_time"][np.isfinite(front["settling_time"])]
         rows.append(
             {
                 **_identity(run),
@@ -189,9 +195,14 @@ def record_runs(folder: Path, runs: Sequence) -> list[Path]:
                 "feasible_last": int(run.generation()["feasible"].sum()),
                 "pareto_members": len(front),
                 "all_ok": bool((front["status"] == "ok").all()) if len(front) else False,
-                "settled_by_max": float(front["settling_time"].max()) if len(front) else np.nan,
+                "first_feasible": int(some.idxmax()) if some.any() else -1,
+                "all_feasible_from": int(every.idxmax()) if every.any() else -1,
+                "settled_by_max": float(settled.max()) if len(settled) else np.nan,
+                "unsettled": int(len(front) - len(settled)),
                 "settle_band": cfg.scenario.settle_band,
                 "final_error_max": float(front["final_error"].max()) if len(front) else np.nan,
+                "zero_dyn_unstable": int((front["zero_dyn_max_re"] > 0).sum()),
+                "zero_dyn_max_re": float(front["zero_dyn_max_re"].max()) if len(front) else np.nan,
                 "search_seconds": (ended - started).total_seconds(),
             }
         )
@@ -471,7 +482,8 @@ def zoo(group: Group) -> list[str]:
                 r["input_unit"],
                 str(r["pareto_members"]),
                 status,
-                f"{r['settled_by_max']:.2g} s (band {r['settle_band']:g})",
+                f"{r['settled_by_max']:.2g} s (band {r['settle_band']:g})"
+                + (f"; {r['unsettled']} not settled by T" if r["unsettled"] else ""),
                 f"{r['final_error_max']:.2g}",
                 f"{r['search_seconds']:.0f} s",
             ]
@@ -508,6 +520,35 @@ def full_run(group: Group) -> list[str]:
         f"{r['generations']} generations, took {r['search_seconds'] / 60:.1f} min; "
         f"{r['feasible_last']} of its last {r['population']} members are feasible."
     ]
+
+
+def formulation(group: Group) -> list[str]:
+    """docs/algorithm.md's comparison of the paper's formulation (paper.toml: effort bounds
+    only) with the main job's (quick.toml: settling, final error and zero dynamics too).
+    """
+    runs = group.frames["runs"].set_index("config_file")
+    rows = []
+    for config in ("configs/paper.toml", "configs/quick.toml"):
+        r = runs.loc[config]
+
+        def generation(g) -> str:
+            return "none" if g < 0 else str(g)
+
+        rows.append(
+            [
+                f"`{config}`",
+                f"P = {r['population']}, {r['generations']} generations",
+                generation(r["first_feasible"]),
+                generation(r["all_feasible_from"]),
+                str(r["pareto_members"]),
+                str(r["unsettled"]),
+                f"{r['final_error_max']:.2g}",
+                f"{r['zero_dyn_unstable']} (largest {r['zero_dyn_max_re']:+.2f} 1/s)",
+            ]
+        )
+    head = ["config", "budget", "first feasible generation", "all feasible from"]
+    head += ["Pareto set", "not settled by T", "largest final error"]
+    return _table([*head, "unstable zero dynamics"], rows)
 
 
 def igd(group: Group) -> list[str]:
@@ -614,6 +655,7 @@ TABLES = {
     "zoo": ("configs", zoo),
     "configs": ("configs", configs),
     "readme_full_run": ("configs", full_run),
+    "algorithm_formulation": ("configs", formulation),
     "algorithm_igd": ("benchmarks", igd),
     "algorithm_operators": ("study_operators", study_settings),
     "algorithm_variants": ("study_variants", study_settings),
