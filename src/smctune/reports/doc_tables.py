@@ -170,8 +170,9 @@ def record_runs(folder: Path, runs: Sequence) -> list[Path]:
     the feasible members of its last generation, the first generation with a feasible
     member and the first whose every member is feasible (-1: none), its Pareto set's size,
     statuses, latest settling time of those that settle, how many have not settled by T
-    (settling time NaN or infinite), largest final error, how many members have unstable linearised zero
-    dynamics and the largest real part (1/s), and the search's wall time; then meta.json.
+    (settling time NaN or infinite), largest final error, how many members have unstable
+    linearised zero dynamics and the largest real part (1/s), and the search's wall time;
+    then meta.json.
     """
     import datetime as dt
 
