@@ -179,3 +179,30 @@ def test_the_benchmark_rows_are_each_runs_igd_and_its_settings_are_digested(tmp_
     runs = group.frames["runs"].copy()
     runs.loc[1, "algorithm"] = runs.loc[1, "algorithm"].replace('"crossover_fraction":0.7', "")
     assert doc_tables.Group("b", {"runs": runs}, {}).digest() != group.digest()
+
+
+@pytest.mark.subprocess
+def test_record_writes_each_runs_row_from_its_archive(group, tmp_path, capsys):
+    from smctune.analysis import load_run
+
+    folder, config, _ = group
+    runs = [folder / "runs" / name for name in ("a7", "s7")]
+    data = tmp_path / "configs"
+    assert cli_main(["tables", "--record", str(data), *map(str, runs)]) == 0
+    rows = doc_tables.read_group(tmp_path, "configs").frames["runs"].set_index("run")
+    for path in runs:
+        run, row = load_run(path), rows.loc[path.name]
+        gens = sorted((path / "generations").glob("gen_*.parquet"))
+        feasible = [pd.read_parquet(p)["feasible"] for p in gens]
+        firsts = [k for k, f in enumerate(feasible) if f.any()]
+        every = [k for k, f in enumerate(feasible) if f.all()]
+        assert row["feasible_last"] == feasible[-1].sum() and row["generations"] == 2
+        assert row["first_feasible"] == (firsts[0] if firsts else -1)
+        assert row["all_feasible_from"] == (every[0] if every else -1)
+        front = run.pareto
+        settles = np.isfinite(front["settling_time"])
+        assert row["pareto_members"] == len(front) and row["unsettled"] == (~settles).sum()
+        assert row["zero_dyn_unstable"] == (front["zero_dyn_max_re"] > 0).sum()
+        assert row["config_file"] == str(config) and row["controller"] == run.config.controller.name
+    assert cli_main(["tables", "--record", str(data)]) == 2  # a folder without runs: one line
+    assert "give the group's folder, then its runs" in capsys.readouterr().err
