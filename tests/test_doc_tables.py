@@ -173,7 +173,8 @@ def test_the_benchmark_rows_are_each_runs_igd_and_its_settings_are_digested(tmp_
     assert table[0] == "| P = 100, 3 generations, seeds 1–2 | ZDT1 |"
     assert "| `nsga2` | identical to stock |" in table  # nsga2 is pymoo's NSGA-II to the bit
     stock = rows.query(f"setting == '{doc_tables.STOCK}'")["igd"]
-    assert f"| stock NSGA-II | {stock.min():.2g}–{stock.max():.2g} |" in table
+    lo, hi = (float(f"{v:.2g}") for v in (stock.min(), stock.max()))
+    assert f"| stock NSGA-II | {lo:g}–{hi:g} |" in table
     # a setting's resolved AlgorithmConfig is digested: another default, another digest
     assert group.meta["results_digest"] == group.digest()
     runs = group.frames["runs"].copy()

@@ -556,7 +556,7 @@ def igd(group: Group) -> list[str]:
     """docs/algorithm.md's benchmark: the IGD range over the seeds of each setting on each
     of pymoo's problems, and its range as a multiple of stock NSGA-II's on the same seed.
     """
-    from smctune.analysis.benchmarks import GENERATIONS, PROBLEMS, P, cell
+    from smctune.analysis.benchmarks import GENERATIONS, PROBLEMS, P
 
     rows = group.frames["igd"]
     seeds = sorted(set(rows["seed"]))
@@ -565,17 +565,26 @@ def igd(group: Group) -> list[str]:
         mine = rows[(rows["setting"] == setting) & (rows["problem"] == problem)]
         return mine.sort_values("seed")["igd"].astype(float).tolist()
 
+    def cell(setting: str, problem: str) -> str:
+        mine, base = np.array(values(setting, problem)), np.array(values(STOCK, problem))
+        if setting != STOCK and np.array_equal(mine, base):
+            return "identical to stock"
+        text = f"{_span(mine)}"
+        return text if setting == STOCK else f"{text} ({_span(mine / base)}×)"
+
     settings = list(dict.fromkeys(rows["setting"]))
-    stock = {p: values(STOCK, p) for p in PROBLEMS}
-    lines = [[STOCK, *(f"{min(v):.2g}–{max(v):.2g}" for v in stock.values())]]
-    for s in settings[1:]:
-        lines.append([s, *(cell(values(s, p), stock[p]) for p in PROBLEMS)])
+    lines = [[s, *(cell(s, p) for p in PROBLEMS)] for s in settings]
     head = f"P = {P}, {GENERATIONS} generations, seeds {seeds[0]}–{seeds[-1]}"
     return _table([head, *(p.upper() for p in PROBLEMS)], lines)
 
 
 # The setting name of pymoo's own NSGA2 in the benchmark's rows.
 STOCK = "stock NSGA-II"
+
+
+def _span(values: np.ndarray) -> str:
+    """``min–max`` of ``values`` to two significant digits, without exponents."""
+    return "–".join(f"{float(f'{v:.2g}'):g}" for v in (values.min(), values.max()))
 
 
 def _settings(group: Group) -> list[str]:
