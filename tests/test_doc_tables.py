@@ -205,5 +205,14 @@ def test_record_writes_each_runs_row_from_its_archive(group, tmp_path, capsys):
         assert row["pareto_members"] == len(front) and row["unsettled"] == (~settles).sum()
         assert row["zero_dyn_unstable"] == (front["zero_dyn_max_re"] > 0).sum()
         assert row["config_file"] == str(config) and row["controller"] == run.config.controller.name
+    # A group without the run a table needs says so, in the fragment, not in a traceback.
+    assert doc_tables.render("readme_full_run", tmp_path) == (
+        "*Not made yet: `make configs` makes this table "
+        "(its rows hold no run of `configs/paper.toml`).*\n"
+    )
+    assert "its rows hold no run of `configs/dipc.toml`" in doc_tables.render("zoo", tmp_path)
+    older = pd.read_csv(data / "runs.csv").drop(columns="pareto_members")  # older code's rows
+    older.to_csv(data / "runs.csv", index=False)
+    assert "rows lack the column `pareto_members`" in doc_tables.render("configs", tmp_path)
     assert cli_main(["tables", "--record", str(data)]) == 2  # a folder without runs: one line
     assert "give the group's folder, then its runs" in capsys.readouterr().err

@@ -469,12 +469,25 @@ def headline(group: Group) -> list[str]:
 ZOO = ("dipc", "cartpole", "tipc", "crane", "furuta")
 
 
+class NotMade(Exception):
+    """A table's group holds no row of a run the table needs (say, a group recorded before
+    the run joined its make target): the fragment says so instead of a traceback.
+    """
+
+
+def _config_row(group: Group, config: str) -> pd.Series:
+    """The row of the run of ``config`` in the group's runs.csv (:class:`NotMade` if none)."""
+    runs = group.frames["runs"].set_index("config_file")
+    if config not in runs.index:
+        raise NotMade(f"its rows hold no run of `{config}`")
+    return runs.loc[config]
+
+
 def zoo(group: Group) -> list[str]:
     """docs/plants.md's zoo: each plant's own config at its budget, one run (seed 1)."""
-    runs = group.frames["runs"].set_index("config_file")
     rows = []
     for plant in ZOO:
-        r = runs.loc[f"configs/{plant}.toml"]
+        r = _config_row(group, f"configs/{plant}.toml")
         status = "all `ok`" if r["all_ok"] else "not all `ok`"
         rows.append(
             [
@@ -515,7 +528,7 @@ def configs(group: Group) -> list[str]:
 
 def full_run(group: Group) -> list[str]:
     """README's sentence on the paper's full setting: configs/paper.toml's search time."""
-    r = group.frames["runs"].set_index("config_file").loc["configs/paper.toml"]
+    r = _config_row(group, "configs/paper.toml")
     return [
         f"On this machine (2 cores) the paper's full setting, P = {r['population']} and "
         f"{r['generations']} generations, took {r['search_seconds'] / 60:.1f} min; "
@@ -527,10 +540,9 @@ def formulation(group: Group) -> list[str]:
     """docs/algorithm.md's comparison of the paper's formulation (paper.toml: effort bounds
     only) with the main job's (quick.toml: settling, final error and zero dynamics too).
     """
-    runs = group.frames["runs"].set_index("config_file")
     rows = []
     for config in ("configs/paper.toml", "configs/quick.toml"):
-        r = runs.loc[config]
+        r = _config_row(group, config)
 
         def generation(g) -> str:
             return "none" if g < 0 else str(g)
@@ -690,7 +702,16 @@ def render(name: str, data: Path) -> str:
         return f"*Not made yet: `{GROUPS[group_name]}` makes this table.*\n"
     group = read_group(data, group_name)
     meta = group.meta
-    lines = [*make(group), ""]
+    try:
+        lines = [*make(group), ""]
+    except KeyError as missing:  # a column that rows recorded by older code lack
+        columns = {c for frame in group.frames.values() for c in frame.columns}
+        if missing.args[0] in columns:
+            raise
+        why = f"its rows lack the column `{missing.args[0]}`"
+        return f"*Not made yet: `{GROUPS[group_name]}` makes this table ({why}).*\n"
+    except NotMade as why:
+        return f"*Not made yet: `{GROUPS[group_name]}` makes this table ({why}).*\n"
     lines.append(
         f"*Made by `{GROUPS[group_name]}` at commit {meta['commit']} on {meta['date']}; "
         f"results digest {meta['results_digest']}.*"
