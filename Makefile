@@ -114,6 +114,10 @@ ROBUST_RUN = grep -qs '"status": "complete"' runs/$$run/manifest.json || { rm -r
 robust-compare: $(STAMP)
 	@echo "make robust-compare: per plant 6 searches a rung tried (up to 3), 12 more at the chosen \
 	rung, a comparison and 144 validations on 1,000 scenarios; about 40 to 60 minutes a plant"
+	@for plant in $(ROBUST_PLANTS); do for s in $(CLAIM_SEEDS); do for c in $(CLAIM_FAMILIES); do \
+	  [ -f runs/claims_$${plant}_$${c}_s$$s/manifest.json ] || { echo "make robust-compare \
+	validates the nominal runs of make claims: run make claims first \
+	(runs/claims_$${plant}_$${c}_s$$s is missing)"; exit 1; }; done; done; done
 	for plant in $(ROBUST_PLANTS); do chosen=; tried=; \
 	  case $$plant in dipc) cfg=configs/robust.toml; mm='$(DIPC_MISMATCH)'; hw='$(DIPC_HARDWARE)';; \
 	    cartpole) cfg=configs/cartpole_robust.toml; mm='$(CARTPOLE_MISMATCH)'; \
