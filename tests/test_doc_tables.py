@@ -8,6 +8,7 @@ today's says it is stale.
 """
 
 import json
+import subprocess
 
 import numpy as np
 import pandas as pd
@@ -216,3 +217,20 @@ def test_record_writes_each_runs_row_from_its_archive(group, tmp_path, capsys):
     assert "rows lack the column `pareto_members`" in doc_tables.render("configs", tmp_path)
     assert cli_main(["tables", "--record", str(data)]) == 2  # a folder without runs: one line
     assert "give the group's folder, then its runs" in capsys.readouterr().err
+
+
+def test_a_group_remade_over_its_tracked_rows_is_made_at_a_clean_commit(tmp_path, monkeypatch):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "src.py").write_text("x = 1\n")
+    (tmp_path / "docs" / "runs.csv").write_text("run\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "rows")
+    monkeypatch.setattr(doc_tables, "commit", lambda: "abc+dirty")
+    (tmp_path / "docs" / "runs.csv").write_text("run\na\n")  # the target's own rows
+    assert doc_tables._made_at(tmp_path) == "abc"
+    (tmp_path / "src.py").write_text("x = 2\n")  # code that decides results
+    assert doc_tables._made_at(tmp_path) == "abc+dirty"

@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import json
 import re
+import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,10 +111,29 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> Path:
 def _write_meta(folder: Path, runs: pd.DataFrame) -> Path:
     """meta.json of a group whose runs are ``runs`` (config files as the runs gave them)."""
     group = Group(folder.name, {"runs": runs}, {}, Path.cwd())
-    meta = {"commit": commit(), "date": today(), "results_digest": group.digest()}
+    meta = {"commit": _made_at(), "date": today(), "results_digest": group.digest()}
     path = folder / META
     write_text(path, json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return path
+
+
+# What the make targets themselves rewrite: the docs, their rows and figures.
+OUTPUTS = ("docs", "README.md")
+CHECKOUT = Path(__file__).resolve().parents[3]
+
+
+def _made_at(root: Path = CHECKOUT) -> str:
+    """The commit a group is made at: ``commit()``, without ``+dirty`` when the only tracked
+    changes in the checkout ``root`` are :data:`OUTPUTS` (a target that remakes a tracked
+    group changes its rows before it writes meta.json).
+    """
+    made = commit()
+    if not made.endswith("+dirty"):
+        return made
+    exclude = [f":(exclude){path}" for path in OUTPUTS]
+    status = ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"]
+    changed = subprocess.run([*status, "--", ".", *exclude], capture_output=True, check=True)
+    return made if changed.stdout.strip() else made.removesuffix("+dirty")
 
 
 def _identity(run) -> dict:
