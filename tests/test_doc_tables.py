@@ -8,6 +8,7 @@ today's says it is stale.
 """
 
 import json
+import subprocess
 
 import numpy as np
 import pandas as pd
@@ -154,3 +155,82 @@ def test_validate_writes_counts_and_joins_the_run_to_the_group(group, tmp_path):
     g = doc_tables.read_group(data.parent, "robust_dipc")
     assert list(g.frames["runs"]["run"]) == ["a7"] and len(g.frames["validation"]) == len(rows)
     assert g.meta["results_digest"] == doc_tables.results_digest(g.runs)
+
+
+def test_the_benchmark_rows_are_each_runs_igd_and_its_settings_are_digested(tmp_path, monkeypatch):
+    from smctune.analysis import benchmarks
+    from smctune.reports import benchmark_rows
+
+    monkeypatch.setattr(benchmarks, "GENERATIONS", 3)  # a short run: the rows, not the IGDs
+    monkeypatch.setattr(benchmarks, "PROBLEMS", ("zdt1",))
+    monkeypatch.setattr(benchmark_rows, "PROBLEMS", ("zdt1",))
+    benchmark_rows.main(["--data", str(tmp_path / "benchmarks"), "--seeds", "2"])
+    group = doc_tables.read_group(tmp_path, "benchmarks")
+    rows = group.frames["igd"]
+    assert list(dict.fromkeys(rows["setting"])) == [doc_tables.STOCK, *benchmarks.SETTINGS]
+    matlab = rows.query("setting == '`gamultiobj`, `matlab`' and seed == 2")["igd"].iloc[0]
+    assert matlab == benchmarks.igd("zdt1", {"operators": "matlab"}, 2)
+    table = doc_tables.igd(group)
+    assert table[0] == "| P = 100, 3 generations, seeds 1–2 | ZDT1 |"
+    assert "| `nsga2` | identical to stock |" in table  # nsga2 is pymoo's NSGA-II to the bit
+    stock = rows.query(f"setting == '{doc_tables.STOCK}'")["igd"]
+    lo, hi = (float(f"{v:.2g}") for v in (stock.min(), stock.max()))
+    assert f"| stock NSGA-II | {lo:g}–{hi:g} |" in table
+    # a setting's resolved AlgorithmConfig is digested: another default, another digest
+    assert group.meta["results_digest"] == group.digest()
+    runs = group.frames["runs"].copy()
+    runs.loc[1, "algorithm"] = runs.loc[1, "algorithm"].replace('"crossover_fraction":0.7', "")
+    assert doc_tables.Group("b", {"runs": runs}, {}).digest() != group.digest()
+
+
+@pytest.mark.subprocess
+def test_record_writes_each_runs_row_from_its_archive(group, tmp_path, capsys):
+    from smctune.analysis import load_run
+
+    folder, config, _ = group
+    runs = [folder / "runs" / name for name in ("a7", "s7")]
+    data = tmp_path / "configs"
+    assert cli_main(["tables", "--record", str(data), *map(str, runs)]) == 0
+    rows = doc_tables.read_group(tmp_path, "configs").frames["runs"].set_index("run")
+    for path in runs:
+        run, row = load_run(path), rows.loc[path.name]
+        gens = sorted((path / "generations").glob("gen_*.parquet"))
+        feasible = [pd.read_parquet(p)["feasible"] for p in gens]
+        firsts = [k for k, f in enumerate(feasible) if f.any()]
+        every = [k for k, f in enumerate(feasible) if f.all()]
+        assert row["feasible_last"] == feasible[-1].sum() and row["generations"] == 2
+        assert row["first_feasible"] == (firsts[0] if firsts else -1)
+        assert row["all_feasible_from"] == (every[0] if every else -1)
+        front = run.pareto
+        settles = np.isfinite(front["settling_time"])
+        assert row["pareto_members"] == len(front) and row["unsettled"] == (~settles).sum()
+        assert row["zero_dyn_unstable"] == (front["zero_dyn_max_re"] > 0).sum()
+        assert row["config_file"] == str(config) and row["controller"] == run.config.controller.name
+    # A group without the run a table needs says so, in the fragment, not in a traceback.
+    assert doc_tables.render("readme_full_run", tmp_path) == (
+        "*Not made yet: `make configs` makes this table "
+        "(its rows hold no run of `configs/paper.toml`).*\n"
+    )
+    assert "its rows hold no run of `configs/dipc.toml`" in doc_tables.render("zoo", tmp_path)
+    older = pd.read_csv(data / "runs.csv").drop(columns="pareto_members")  # older code's rows
+    older.to_csv(data / "runs.csv", index=False)
+    assert "rows lack the column `pareto_members`" in doc_tables.render("configs", tmp_path)
+    assert cli_main(["tables", "--record", str(data)]) == 2  # a folder without runs: one line
+    assert "give the group's folder, then its runs" in capsys.readouterr().err
+
+
+def test_a_group_remade_over_its_tracked_rows_is_made_at_a_clean_commit(tmp_path, monkeypatch):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "src.py").write_text("x = 1\n")
+    (tmp_path / "docs" / "runs.csv").write_text("run\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "rows")
+    monkeypatch.setattr(doc_tables, "commit", lambda: "abc+dirty")
+    (tmp_path / "docs" / "runs.csv").write_text("run\na\n")  # the target's own rows
+    assert doc_tables._made_at(tmp_path) == "abc"
+    (tmp_path / "src.py").write_text("x = 2\n")  # code that decides results
+    assert doc_tables._made_at(tmp_path) == "abc+dirty"

@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import json
 import re
+import subprocess
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ from smctune.analysis.compare import family as family_of
 from smctune.analysis.compare import median_range
 from smctune.analysis.provenance import commit, results_digest, today
 from smctune.analysis.validation import wilson
+from smctune.codegen.cache import digest
 from smctune.errors import UserError
 from smctune.io import write_text
 
@@ -50,6 +52,10 @@ GROUPS = {
     "robust_dipc": "make robust-compare",
     "robust_cartpole": "make robust-compare",
     "configs": "make configs",
+    "benchmarks": "make algorithm-tables",
+    "study_operators": "make algorithm-tables",
+    "study_variants": "make algorithm-tables",
+    "study_sampling": "make algorithm-tables",
 }
 META = "meta.json"
 MARKER = re.compile(
@@ -75,6 +81,16 @@ class Group:
         pairs = zip(rows["config_file"], rows["overrides"], strict=True)
         return [(str(self.root / f), json.loads(o)) for f, o in pairs]
 
+    def digest(self) -> str:
+        """Today's results digest of the group's runs.  A group of search settings on
+        pymoo's problems (``runs.csv`` with an ``algorithm`` column: each setting's resolved
+        AlgorithmConfig as JSON, no config file) digests the code and those settings.
+        """
+        runs = self.frames["runs"]
+        if "algorithm" in runs:
+            return digest([results_digest([]), *runs["algorithm"]])
+        return results_digest(self.runs)
+
 
 def write_table_data(folder: Path, frames: dict[str, pd.DataFrame]) -> list[Path]:
     """Write a group: each frame as ``<name>.csv`` and meta.json (commit, date, results digest).
@@ -95,10 +111,29 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> Path:
 def _write_meta(folder: Path, runs: pd.DataFrame) -> Path:
     """meta.json of a group whose runs are ``runs`` (config files as the runs gave them)."""
     group = Group(folder.name, {"runs": runs}, {}, Path.cwd())
-    meta = {"commit": commit(), "date": today(), "results_digest": results_digest(group.runs)}
+    meta = {"commit": _made_at(), "date": today(), "results_digest": group.digest()}
     path = folder / META
     write_text(path, json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return path
+
+
+# What the make targets themselves rewrite: the docs, their rows and figures.
+OUTPUTS = ("docs", "README.md")
+CHECKOUT = Path(__file__).resolve().parents[3]
+
+
+def _made_at(root: Path = CHECKOUT) -> str:
+    """The commit a group is made at: ``commit()``, without ``+dirty`` when the only tracked
+    changes in the checkout ``root`` are :data:`OUTPUTS` (a target that remakes a tracked
+    group changes its rows before it writes meta.json).
+    """
+    made = commit()
+    if not made.endswith("+dirty"):
+        return made
+    exclude = [f":(exclude){path}" for path in OUTPUTS]
+    status = ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"]
+    changed = subprocess.run([*status, "--", ".", *exclude], capture_output=True, check=True)
+    return made if changed.stdout.strip() else made.removesuffix("+dirty")
 
 
 def _identity(run) -> dict:
@@ -152,8 +187,12 @@ def write_validation_rows(folder: Path, run, loop: str, validation) -> list[Path
 def record_runs(folder: Path, runs: Sequence) -> list[Path]:
     """Write a group of independent runs (``tune tables --record``): ``runs.csv``, one row per
     run with how it was made (config file and overrides), its plant and family, budget,
-    the feasible members of its last generation, its Pareto set's size, statuses, latest
-    settling time and largest final error, and the search's wall time; then meta.json.
+    the feasible members of its last generation, the first generation with a feasible
+    member and the first whose every member is feasible (-1: none), its Pareto set's size,
+    statuses, latest settling time of those that settle, how many have not settled by T
+    (settling time NaN or infinite), largest final error, how many members have unstable
+    linearised zero dynamics and the largest real part (1/s), and the search's wall time;
+    then meta.json.
     """
     import datetime as dt
 
@@ -163,6 +202,9 @@ def record_runs(folder: Path, runs: Sequence) -> list[Path]:
         front = run.pareto
         plant = run.plant
         started, ended = (dt.datetime.fromisoformat(m[k]) for k in ("started", "ended"))
+        feasible = run.history.groupby("generation")["feasible"]
+        some, every = feasible.any(), feasible.all()
+        settled = front["settling_time"][np.isfinite(front["settling_time"])]
         rows.append(
             {
                 **_identity(run),
@@ -174,12 +216,39 @@ def record_runs(folder: Path, runs: Sequence) -> list[Path]:
                 "feasible_last": int(run.generation()["feasible"].sum()),
                 "pareto_members": len(front),
                 "all_ok": bool((front["status"] == "ok").all()) if len(front) else False,
-                "settled_by_max": float(front["settling_time"].max()) if len(front) else np.nan,
+                "first_feasible": int(some.idxmax()) if some.any() else -1,
+                "all_feasible_from": int(every.idxmax()) if every.any() else -1,
+                "settled_by_max": float(settled.max()) if len(settled) else np.nan,
+                "unsettled": int(len(front) - len(settled)),
                 "settle_band": cfg.scenario.settle_band,
                 "final_error_max": float(front["final_error"].max()) if len(front) else np.nan,
+                "zero_dyn_unstable": int((front["zero_dyn_max_re"] > 0).sum()),
+                "zero_dyn_max_re": float(front["zero_dyn_max_re"].max()) if len(front) else np.nan,
                 "search_seconds": (ended - started).total_seconds(),
             }
         )
+    folder.mkdir(parents=True, exist_ok=True)
+    frame = pd.DataFrame(rows)
+    return [_write_csv(folder / "runs.csv", frame), _write_meta(folder, frame)]
+
+
+def write_study_rows(folder: Path, measures) -> list[Path]:
+    """Write a study's group (``tune study --data``): ``runs.csv``, one row per run with how
+    it was made, its setting, last generation, whether its final population is feasible,
+    its front's size, its final hypervolume(s) against the study's one reference (log10
+    objective space, :class:`~smctune.reports.study_measures.StudyMeasures`) and
+    ``first_feasible``, the first generation with a feasible member (-1: none); then
+    meta.json.
+    """
+    finals = measures.finals.set_index("run")
+    rows = []
+    for item, run in measures.runs:
+        history = measures.histories[item.folder]
+        feasible = history.loc[history["feasible"] > 0, "generation"]
+        final = finals.loc[item.folder].drop(["setting", "seed"]).to_dict()
+        first = int(feasible.iloc[0]) if len(feasible) else -1
+        mine = {"setting": item.setting.name, **final, "first_feasible": first}
+        rows.append({**_identity(run), **mine})
     folder.mkdir(parents=True, exist_ok=True)
     frame = pd.DataFrame(rows)
     return [_write_csv(folder / "runs.csv", frame), _write_meta(folder, frame)]
@@ -420,12 +489,25 @@ def headline(group: Group) -> list[str]:
 ZOO = ("dipc", "cartpole", "tipc", "crane", "furuta")
 
 
+class NotMade(Exception):
+    """A table's group holds no row of a run the table needs (say, a group recorded before
+    the run joined its make target): the fragment says so instead of a traceback.
+    """
+
+
+def _config_row(group: Group, config: str) -> pd.Series:
+    """The row of the run of ``config`` in the group's runs.csv (:class:`NotMade` if none)."""
+    runs = group.frames["runs"].set_index("config_file")
+    if config not in runs.index:
+        raise NotMade(f"its rows hold no run of `{config}`")
+    return runs.loc[config]
+
+
 def zoo(group: Group) -> list[str]:
     """docs/plants.md's zoo: each plant's own config at its budget, one run (seed 1)."""
-    runs = group.frames["runs"].set_index("config_file")
     rows = []
     for plant in ZOO:
-        r = runs.loc[f"configs/{plant}.toml"]
+        r = _config_row(group, f"configs/{plant}.toml")
         status = "all `ok`" if r["all_ok"] else "not all `ok`"
         rows.append(
             [
@@ -434,7 +516,8 @@ def zoo(group: Group) -> list[str]:
                 r["input_unit"],
                 str(r["pareto_members"]),
                 status,
-                f"{r['settled_by_max']:.2g} s (band {r['settle_band']:g})",
+                f"{r['settled_by_max']:.2g} s (band {r['settle_band']:g})"
+                + (f"; {r['unsettled']} not settled by T" if r["unsettled"] else ""),
                 f"{r['final_error_max']:.2g}",
                 f"{r['search_seconds']:.0f} s",
             ]
@@ -463,6 +546,134 @@ def configs(group: Group) -> list[str]:
     return _table([*head, "search time"], rows)
 
 
+def full_run(group: Group) -> list[str]:
+    """README's sentence on the paper's full setting: configs/paper.toml's search time."""
+    r = _config_row(group, "configs/paper.toml")
+    return [
+        f"On this machine (2 cores) the paper's full setting, P = {r['population']} and "
+        f"{r['generations']} generations, took {r['search_seconds'] / 60:.1f} min; "
+        f"{r['feasible_last']} of its last {r['population']} members are feasible."
+    ]
+
+
+def formulation(group: Group) -> list[str]:
+    """docs/algorithm.md's comparison of the paper's formulation (paper.toml: effort bounds
+    only) with the main job's (quick.toml: settling, final error and zero dynamics too).
+    """
+    rows = []
+    for config in ("configs/paper.toml", "configs/quick.toml"):
+        r = _config_row(group, config)
+
+        def generation(g) -> str:
+            return "none" if g < 0 else str(g)
+
+        rows.append(
+            [
+                f"`{config}`",
+                f"P = {r['population']}, {r['generations']} generations",
+                generation(r["first_feasible"]),
+                generation(r["all_feasible_from"]),
+                str(r["pareto_members"]),
+                str(r["unsettled"]),
+                f"{r['final_error_max']:.2g}",
+                f"{r['zero_dyn_unstable']} (largest {r['zero_dyn_max_re']:+.2f} 1/s)",
+            ]
+        )
+    head = ["config", "budget", "first feasible generation", "all feasible from"]
+    head += ["Pareto set", "not settled by T", "largest final error"]
+    return _table([*head, "unstable zero dynamics"], rows)
+
+
+def igd(group: Group) -> list[str]:
+    """docs/algorithm.md's benchmark: the IGD range over the seeds of each setting on each
+    of pymoo's problems, and its range as a multiple of stock NSGA-II's on the same seed.
+    """
+    from smctune.analysis.benchmarks import GENERATIONS, PROBLEMS, P
+
+    rows = group.frames["igd"]
+    seeds = sorted(set(rows["seed"]))
+
+    def values(setting: str, problem: str) -> list[float]:
+        mine = rows[(rows["setting"] == setting) & (rows["problem"] == problem)]
+        return mine.sort_values("seed")["igd"].astype(float).tolist()
+
+    def cell(setting: str, problem: str) -> str:
+        mine, base = np.array(values(setting, problem)), np.array(values(STOCK, problem))
+        if setting != STOCK and np.array_equal(mine, base):
+            return "identical to stock"
+        text = f"{_span(mine)}"
+        return text if setting == STOCK else f"{text} ({_span(mine / base)}×)"
+
+    settings = list(dict.fromkeys(rows["setting"]))
+    lines = [[s, *(cell(s, p) for p in PROBLEMS)] for s in settings]
+    head = f"P = {P}, {GENERATIONS} generations, seeds {seeds[0]}–{seeds[-1]}"
+    return _table([head, *(p.upper() for p in PROBLEMS)], lines)
+
+
+# The setting name of pymoo's own NSGA2 in the benchmark's rows.
+STOCK = "stock NSGA-II"
+
+
+def _span(values: np.ndarray) -> str:
+    """``min–max`` of ``values`` to two significant digits, without exponents."""
+    return "–".join(f"{float(f'{v:.2g}'):g}" for v in (values.min(), values.max()))
+
+
+def _settings(group: Group) -> list[str]:
+    return list(dict.fromkeys(group.frames["runs"]["setting"]))
+
+
+def study_settings(group: Group) -> list[str]:
+    """A study (``tune study --data``): per setting its feasible runs, the median and
+    quartiles of the final hypervolume (numpy's linear quantiles) and the median front
+    size; then a two-sided Mann–Whitney test of every pair (Holm's correction when there
+    are several) with Vargha–Delaney's A12 = P(first > second).
+    """
+    from smctune.workflows.study_stats import pairwise_tests
+
+    runs = group.frames["runs"]
+    samples, rows = {}, []
+    for name in _settings(group):
+        mine = runs[runs["setting"] == name]
+        samples[name] = hv = mine["hypervolume"].to_numpy(float)
+        none = mine.loc[~mine["feasible"].astype(bool), "seed"].tolist()
+        feasible = f"{len(mine) - len(none)} of {len(mine)}"
+        if none:
+            feasible += f" (none with seed{'s' * (len(none) > 1)} {', '.join(map(str, none))})"
+        q1, median, q3 = np.percentile(hv, [25, 50, 75])
+        size = np.median(mine["front_size"].to_numpy(float))
+        rows.append([f"`{name}`", feasible, f"{median:.3g} [{q1:.3g}, {q3:.3g}]", f"{size:g}"])
+    head = ["setting", "feasible runs", "hypervolume, median [Q1, Q3]", "front size (median)"]
+    tests = pairwise_tests(samples)
+    p = "p Holm" if "p Holm" in tests else "p"
+    pairs = [
+        [f"`{r['A']}` vs `{r['B']}`", f"{r[p]:.2g}", f"{r['A12']:.2f}"] for _, r in tests.iterrows()
+    ]
+    return [*_table(head, rows), "", *_table(["pair", p, "A12"], pairs)]
+
+
+def first_feasible(group: Group) -> list[str]:
+    """A study of how soon a search finds a feasible design: per setting the first
+    generation with a feasible member, seed by seed, and the runs whose last population
+    holds one.
+    """
+    runs = group.frames["runs"]
+    rows = []
+    for name in _settings(group):
+        mine = runs[runs["setting"] == name].sort_values("seed")
+        firsts = ["none" if g < 0 else str(g) for g in mine["first_feasible"]]
+        ended = f"{int(mine['feasible'].astype(bool).sum())} of {len(mine)}"
+        rows.append([f"`{name}`", ", ".join(firsts), ended])
+    seeds = ", ".join(map(str, sorted(set(runs["seed"]))))
+    generations = int(runs["generations"].max())
+    head = [
+        "setting",
+        f"first feasible generation, seeds {seeds} (none: not by generation {generations})",
+        "feasible at the end",
+    ]
+    return _table(head, rows)
+
+
 def _claims(plant: str) -> dict[str, tuple[str, Callable[[Group], list[str]]]]:
     kinds = {"effort": effort, "convergence": convergence, "chattering": chattering}
     kinds["robustness"] = robustness
@@ -485,6 +696,12 @@ TABLES = {
     "readme_robust": ("robust", headline),
     "zoo": ("configs", zoo),
     "configs": ("configs", configs),
+    "readme_full_run": ("configs", full_run),
+    "algorithm_formulation": ("configs", formulation),
+    "algorithm_igd": ("benchmarks", igd),
+    "algorithm_operators": ("study_operators", study_settings),
+    "algorithm_variants": ("study_variants", study_settings),
+    "algorithm_sampling": ("study_sampling", first_feasible),
 }
 
 
@@ -493,7 +710,7 @@ TABLES = {
 
 @functools.cache
 def _today(data: Path, group: str) -> str:
-    return results_digest(read_group(data, group).runs)
+    return read_group(data, group).digest()
 
 
 def render(name: str, data: Path) -> str:
@@ -505,7 +722,16 @@ def render(name: str, data: Path) -> str:
         return f"*Not made yet: `{GROUPS[group_name]}` makes this table.*\n"
     group = read_group(data, group_name)
     meta = group.meta
-    lines = [*make(group), ""]
+    try:
+        lines = [*make(group), ""]
+    except KeyError as missing:  # a column that rows recorded by older code lack
+        columns = {c for frame in group.frames.values() for c in frame.columns}
+        if missing.args[0] in columns:
+            raise
+        why = f"its rows lack the column `{missing.args[0]}`"
+        return f"*Not made yet: `{GROUPS[group_name]}` makes this table ({why}).*\n"
+    except NotMade as why:
+        return f"*Not made yet: `{GROUPS[group_name]}` makes this table ({why}).*\n"
     lines.append(
         f"*Made by `{GROUPS[group_name]}` at commit {meta['commit']} on {meta['date']}; "
         f"results digest {meta['results_digest']}.*"
