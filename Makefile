@@ -137,6 +137,7 @@ robust-compare: $(STAMP)
 	  robust=$$(for s in $(CLAIM_SEEDS); do for c in $(CLAIM_FAMILIES); do \
 	    echo runs/robust_$${plant}_$${c}_r$${chosen}_s$$s; done; done); \
 	  $(BIN)/tune compare $$robust --holdout 20 --out runs/robust_$$plant --data $$data || exit 1; \
+	  cp runs/robust_$$plant/fronts.png docs/figures/robust_$${plant}_fronts.png; \
 	  band="--set scenario.settle_band=$$chosen --set constraints.final_error_max=$$chosen"; \
 	  for run in $$robust; do $(FEASIBLE) $$run/pareto.parquet || continue; \
 	    eval $(BIN)/tune validate $$run --data $$data --loop ideal || exit 1; \
