@@ -563,16 +563,12 @@ def formulation(group: Group) -> list[str]:
     rows = []
     for config in ("configs/paper.toml", "configs/quick.toml"):
         r = _config_row(group, config)
-
-        def generation(g) -> str:
-            return "none" if g < 0 else str(g)
-
         rows.append(
             [
                 f"`{config}`",
                 f"P = {r['population']}, {r['generations']} generations",
-                generation(r["first_feasible"]),
-                generation(r["all_feasible_from"]),
+                _generation(r["first_feasible"]),
+                _generation(r["all_feasible_from"]),
                 str(r["pareto_members"]),
                 str(r["unsettled"]),
                 f"{r['final_error_max']:.2g}",
@@ -582,6 +578,11 @@ def formulation(group: Group) -> list[str]:
     head = ["config", "budget", "first feasible generation", "all feasible from"]
     head += ["Pareto set", "not settled by T", "largest final error"]
     return _table([*head, "unstable zero dynamics"], rows)
+
+
+def _generation(g: int) -> str:
+    """A generation of the rows, where -1 means none."""
+    return "none" if g < 0 else str(g)
 
 
 def igd(group: Group) -> list[str]:
@@ -601,7 +602,7 @@ def igd(group: Group) -> list[str]:
         mine, base = np.array(values(setting, problem)), np.array(values(STOCK, problem))
         if setting != STOCK and np.array_equal(mine, base):
             return "identical to stock"
-        text = f"{_span(mine)}"
+        text = _span(mine)
         return text if setting == STOCK else f"{text} ({_span(mine / base)}×)"
 
     settings = list(dict.fromkeys(rows["setting"]))
@@ -661,7 +662,7 @@ def first_feasible(group: Group) -> list[str]:
     rows = []
     for name in _settings(group):
         mine = runs[runs["setting"] == name].sort_values("seed")
-        firsts = ["none" if g < 0 else str(g) for g in mine["first_feasible"]]
+        firsts = [_generation(g) for g in mine["first_feasible"]]
         ended = f"{int(mine['feasible'].astype(bool).sum())} of {len(mine)}"
         rows.append([f"`{name}`", ", ".join(firsts), ended])
     seeds = ", ".join(map(str, sorted(set(runs["seed"]))))
@@ -719,7 +720,7 @@ def render(name: str, data: Path) -> str:
     """
     group_name, make = TABLES[name]
     if not (data / group_name / META).exists():  # said plainly, not left as an old table
-        return f"*Not made yet: `{GROUPS[group_name]}` makes this table.*\n"
+        return _not_made(group_name)
     group = read_group(data, group_name)
     meta = group.meta
     try:
@@ -728,10 +729,9 @@ def render(name: str, data: Path) -> str:
         columns = {c for frame in group.frames.values() for c in frame.columns}
         if missing.args[0] in columns:
             raise
-        why = f"its rows lack the column `{missing.args[0]}`"
-        return f"*Not made yet: `{GROUPS[group_name]}` makes this table ({why}).*\n"
+        return _not_made(group_name, f"its rows lack the column `{missing.args[0]}`")
     except NotMade as why:
-        return f"*Not made yet: `{GROUPS[group_name]}` makes this table ({why}).*\n"
+        return _not_made(group_name, str(why))
     lines.append(
         f"*Made by `{GROUPS[group_name]}` at commit {meta['commit']} on {meta['date']}; "
         f"results digest {meta['results_digest']}.*"
@@ -743,6 +743,12 @@ def render(name: str, data: Path) -> str:
             f"`{GROUPS[group_name]}` remakes this table."
         )
     return "\n".join(lines) + "\n"
+
+
+def _not_made(group_name: str, why: str = "") -> str:
+    """The fragment of a table that its group's rows cannot make yet, and why."""
+    because = f" ({why})" if why else ""
+    return f"*Not made yet: `{GROUPS[group_name]}` makes this table{because}.*\n"
 
 
 def fragments(text: str) -> list[tuple[str, str]]:
