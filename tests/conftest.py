@@ -49,34 +49,65 @@ def controller(request):
 
 # The long reference-engine cases (5-25 s each) of tests that run every plant, or one long
 # scenario: ``make test`` runs them, the inner loop (``make test-fast``) keeps a cheaper case of
-# the same test. Test name: the plants marked slow (None: the test as a whole).
+# the same test. Test name: the plants marked slow (None: the test as a whole). The closed-loop
+# checks of a family on every plant keep an n = 2 and an n = 3 plant (the cart-pole, the DIPC).
+OTHER_PLANTS = {"crane", "furuta", "tipc"}
 SLOW = {
     "test_energy_is_conserved_without_input": {"crane", "dipc", "furuta", "tipc"},
     "test_lqr_designs_give_stabilising_surfaces": {"crane", "dipc", "furuta", "tipc"},
     "test_pole_placement_designs_give_stabilising_surfaces": {"dipc", "tipc"},
     "test_sliding_variable_stays_at_zero_in_the_nominal_case": {"dipc", "furuta", "tipc"},
-    "test_trajectory_metrics_agree_with_accumulated_ones": {"dipc", "tipc"},
+    "test_trajectory_metrics_agree_with_accumulated_ones": {"crane", "dipc", "furuta", "tipc"},
+    "test_smc_reaches_its_surface_as_designed": OTHER_PLANTS,
+    "test_super_twisting_reaches_s_zero_in_finite_time": OTHER_PLANTS,
+    "test_lqr_applies_minus_K_x_in_closed_loop": OTHER_PLANTS,
+    "test_sf_default_bounds_are_the_central_spread_of_lqr_gains": OTHER_PLANTS,
+    "test_sf_applies_minus_K_x_and_its_zero_dynamics_are_the_closed_loops": OTHER_PLANTS,
+    "test_asmc_leaves_its_surface_only_when_the_plant_is_not_its_model": OTHER_PLANTS,
+    # Record mode's parity: the inner loop keeps the cart-pole's and the DIPC's pairs (every
+    # pair's kernel stays covered there by its other parity tests).
+    "test_recorded_trajectories_match_the_reference": OTHER_PLANTS,
     "test_asmc_boundary_layer_tends_to_the_sign_switch": None,
     "test_model_measurement_also_stabilises_and_differs_under_disturbance": None,
     "test_a_sampled_law_approaches_the_continuous_one_as_its_period_shrinks": None,
     "test_parity_with_each_option_alone": None,
+}
+# A matrix over every pair and a parameter: the inner loop keeps one value per pair, in
+# turn over the sorted pairs, so that it still covers every pair and every value. Test name:
+# (the parameter, its values in order).
+ROTATED = {
+    "test_parity_for_every_disturbance": ("kind", ("constant", "held", "none", "smooth")),
+    "test_parity_with_saturation_rate_limit_and_a_sampled_law_or_noise": ("noise", (False, True)),
 }
 
 
 def pytest_collection_modifyitems(items):
     """Tests of one plant x controller pair run on one worker of a parallel session
     (``--dist loadgroup``), so that each pair's kernels are compiled once, not once per worker;
-    the cases in SLOW are marked ``slow``."""
+    the cases in SLOW, and in ROTATED all but one value per pair, are marked ``slow``."""
+    pairs = [f"{p}-{c}" for p in sorted(PLANTS) for c in FAMILY_CASES]  # whatever is selected
     for item in items:
         params = getattr(getattr(item, "callspec", None), "params", {})
-        if "plant" in params and "controller" in params:
-            item.add_marker(pytest.mark.xdist_group(f"{params['plant']}-{params['controller']}"))
+        if _pair(item):
+            item.add_marker(pytest.mark.xdist_group(_pair(item)))
         name = getattr(item, "originalname", item.name)
         if name in SLOW:
             plants = SLOW[name]
             plant = params.get("plant", params.get("name"))
             if plants is None or plant in plants:
                 item.add_marker(pytest.mark.slow)
+        if name in ROTATED and _pair(item):
+            key, values = ROTATED[name]
+            if params[key] != values[pairs.index(_pair(item)) % len(values)]:
+                item.add_marker(pytest.mark.slow)
+
+
+def _pair(item) -> str | None:
+    """The item's plant x controller pair (``plant-controller``), or None."""
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    if "plant" in params and "controller" in params:
+        return f"{params['plant']}-{params['controller']}"
+    return None
 
 
 # Tests that start Python child processes (``tune``, notebook kernels, joblib workers) are
