@@ -3,6 +3,7 @@ import math
 import os
 import subprocess
 import sys
+from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -85,29 +86,24 @@ def pytest_collection_modifyitems(items):
     """Tests of one plant x controller pair run on one worker of a parallel session
     (``--dist loadgroup``), so that each pair's kernels are compiled once, not once per worker;
     the cases in SLOW, and in ROTATED all but one value per pair, are marked ``slow``."""
-    pairs = [f"{p}-{c}" for p in sorted(PLANTS) for c in FAMILY_CASES]  # whatever is selected
+    # Each pair's turn in ROTATED, from the registries: the same whatever a run selects.
+    turn = {f"{p}-{c}": i for i, (p, c) in enumerate(product(sorted(PLANTS), FAMILY_CASES))}
     for item in items:
         params = getattr(getattr(item, "callspec", None), "params", {})
-        if _pair(item):
-            item.add_marker(pytest.mark.xdist_group(_pair(item)))
+        pair = None
+        if "plant" in params and "controller" in params:
+            pair = f"{params['plant']}-{params['controller']}"
+            item.add_marker(pytest.mark.xdist_group(pair))
         name = getattr(item, "originalname", item.name)
         if name in SLOW:
             plants = SLOW[name]
             plant = params.get("plant", params.get("name"))
             if plants is None or plant in plants:
                 item.add_marker(pytest.mark.slow)
-        if name in ROTATED and _pair(item):
+        if name in ROTATED and pair:
             key, values = ROTATED[name]
-            if params[key] != values[pairs.index(_pair(item)) % len(values)]:
+            if params[key] != values[turn[pair] % len(values)]:
                 item.add_marker(pytest.mark.slow)
-
-
-def _pair(item) -> str | None:
-    """The item's plant x controller pair (``plant-controller``), or None."""
-    params = getattr(getattr(item, "callspec", None), "params", {})
-    if "plant" in params and "controller" in params:
-        return f"{params['plant']}-{params['controller']}"
-    return None
 
 
 # Tests that start Python child processes (``tune``, notebook kernels, joblib workers) are
