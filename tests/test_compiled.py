@@ -535,14 +535,20 @@ def test_a_plant_defined_outside_the_package_gets_its_own_kernel():
 
 
 def test_each_kernels_stage_functions_are_compiled_under_its_own_module():
-    """Two kernels' closures of _loop must not share compiled names (numba names code by module,
-    qualified name, types and a per-process counter that a cached kernel brings along): with a
-    shared name, one kernel's call could be linked to the other's code."""
+    """Two kernels' copies of _loop's time-loop functions must not share compiled names (numba
+    names code by module, qualified name, types and a per-process counter that a cached kernel
+    brings along): with a shared name, one kernel's call could be linked to the other's code.
+    Each copy sees its own kernel's layout."""
     from smctune.controllers import make_controller
     from smctune.simulate.compiled import kernel_for
 
     kernels = [kernel_for(PLANTS[p](), make_controller("asmc")) for p in ("cartpole", "dipc")]
     for kernel in kernels:
-        for stage in (kernel.integrate, kernel.start, kernel.store, kernel.pack, kernel.merge):
+        loop = kernel.run_units.py_func.__globals__
+        stages = [kernel.run_units, *(loop[k] for k in ("INTEGRATE", "START", "STORE", "PACK"))]
+        stages += [loop["MERGE"], loop["INTEGRATE"].py_func.__globals__["FINISH_STEP"]]
+        for stage in stages:
             assert stage.py_func.__module__ == kernel.__name__
+            assert stage.py_func.__globals__["LAY"] == kernel.LAYOUT
+            assert stage.py_func.__globals__["RHS"] is kernel.rhs
     assert kernels[0].__name__ != kernels[1].__name__

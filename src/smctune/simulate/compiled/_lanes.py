@@ -9,6 +9,7 @@ parameters, and per-element lane rows of the gains.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -63,7 +64,10 @@ class LaneLoop:
     """One ``for p in range(LANES)`` loop of the stage: assignments, then raw tail lines.
 
     ``tail_reads`` are the symbols the tail lines use.  ``guard`` (a condition
-    on scalars) skips the loop when false.
+    on scalars) skips the loop when false.  ``variants``: the loop written once
+    per (condition, words) in an if/elif chain on scalar conditions (the last
+    condition None: else), each copy with the tail's whole words replaced by
+    ``words`` (e.g. a flag by a literal, so the copy has no branch on it).
     """
 
     pairs: list
@@ -71,6 +75,7 @@ class LaneLoop:
     tail_reads: set = field(default_factory=set)
     guard: str | None = None
     after: list = field(default_factory=list)  # lines after the loop (inside the guard)
+    variants: tuple = ()
 
     @property
     def defines(self) -> set:
@@ -106,16 +111,28 @@ def assemble(loops: list, where: dict, scalars: set, first_scratch: int) -> tupl
         missing = {s for s in reads if s not in where and s not in carried and s not in scalars}
         if missing:
             raise AssertionError(f"kernel generation: no location for {sorted(map(str, missing))}")
-        body = [
-            f"{s} = {carried.get(s) or where[s]}"
+        loads = [
+            (s, f"{s} = {carried.get(s) or where[s]}")
             for s in sorted(reads, key=by_name)
             if s in where or s in carried
         ]
-        body += [f"{s} = {_K.doprint(e)}" for s, e in loop.pairs]
+        assigned = [(s, f"{s} = {_K.doprint(e)}", free_symbols([(s, e)])) for s, e in loop.pairs]
+        stores = []
         for s in sorted((loop.defines & later_reads[k]) - set(where), key=by_name):
             carried[s] = f"w[sc + {row * L} + p]"
             row += 1
-            body.append(f"{carried[s]} = {s}")
+            stores.append(f"{carried[s]} = {s}")
+        if loop.variants:
+            assert loop.guard is None and not loop.after, "a loop with variants has no guard"
+            for i, (condition, words) in enumerate(loop.variants):
+                keyword = "else:" if condition is None else ("if" if i == 0 else "elif")
+                lines.append(keyword if condition is None else f"{keyword} {condition}:")
+                tail = [_replace_words(t, words) for t in loop.tail]
+                tail = [t for t in tail if not _NO_OP.match(t)]
+                body = _live(loads, assigned, stores + tail)
+                lines += ["    for p in range(LANES):", *[f"        {b}" for b in body]]
+            continue
+        body = [line for _, line in loads] + [line for _, line, _ in assigned] + stores
         body += loop.tail
         pad = "    " if loop.guard else ""
         if loop.guard:
@@ -123,6 +140,29 @@ def assemble(loops: list, where: dict, scalars: set, first_scratch: int) -> tupl
         lines += [f"{pad}for p in range(LANES):", *[f"{pad}    {b}" for b in body]]
         lines += [f"{pad}{a}" for a in loop.after]
     return lines, row - first_scratch
+
+
+# A store of a row's own value (a flag replaced by False in ``x = v if flag else x``).
+_NO_OP = re.compile(r"^(.+) = .+ if False else \1$")
+
+
+def _live(loads: list, assigned: list, after: list) -> list:
+    """The lines of ``loads`` and ``assigned`` that the lines ``after`` need, then those."""
+    need = {name for line in after for name in re.findall(r"[A-Za-z_]\w*", line)}
+    kept = []
+    for sym, line, reads in reversed(assigned):
+        if sym.name in need:
+            kept.append(line)
+            need |= {r.name for r in reads}
+    return [line for sym, line in loads if sym.name in need] + kept[::-1] + after
+
+
+def _replace_words(line: str, words: dict) -> str:
+    """``line`` with each whole word that is a key of ``words`` replaced by its value."""
+    if not words:
+        return line
+    pattern = r"\b(" + "|".join(map(re.escape, words)) + r")\b"
+    return re.sub(pattern, lambda m: words[m.group(0)], line)
 
 
 def by_name(s):

@@ -21,13 +21,16 @@ interact and a lane computes the same operations whatever lane or unit it
 sits in, so results depend neither on blocking, compaction, spans nor on
 which thread runs a unit.
 
-Every function takes the kernel's layout tuple ``lay``
+Every function works on the kernel's layout tuple ``lay``
 (:func:`~smctune.simulate.compiled._layout.make_layout`), a compile-time
 constant of the generated module, and the stage function ``rhs`` of the
-plant x controller pair.
+plant x controller pair: the helpers take them as arguments, the time loop's
+own functions as globals of their kernel's copies (:func:`time_loop`).
 """
 
 from __future__ import annotations
+
+import types
 
 import numpy as np
 from numba import njit
@@ -78,6 +81,16 @@ from smctune.simulate.compiled._ops import saturate, unliteral
 # Steps per epoch: a failed lane costs at most this many more steps.
 EPOCH = 32
 
+# One kernel's layout tuple, stage functions and time-loop functions.  The functions that
+# :func:`time_loop` compiles per kernel read them as globals, and each kernel's copies of those
+# functions see its own values, which numba takes as compile-time constants (as any global).
+LAY: tuple = ()
+# Facts of the layout as globals of their own: numba drops a branch on a global constant
+# before typing it (a kernel's dead branches then cost no compile time), not one on lay[...].
+PACKED_LANES = False  # lay[PACKED]: lanes of their own scenarios
+COMPUTED_U = False  # lay[U_ROW] >= lay[N_RATES]: u is computed from the state, not integrated
+RHS = OUTPUT = FINISH_STEP = INTEGRATE = START = STORE = PACK = MERGE = None
+
 # The per-step metric updates, from the one definition both engines use.
 trapezoid = njit(inline="always")(objectives.trapezoid)
 effort_step = njit(inline="always")(objectives.effort_step)
@@ -110,9 +123,11 @@ def rk4_store(w, j, p, kj, za, zs, ka, first, wk, h, final):
     are fused multiply-adds (one rounding).
     """
     i = j * LANES + p
-    acc = kj if first else fma(wk, kj, w[ka + i])
+    # Loads before the selects: a load under a runtime condition keeps the loop scalar.
+    ka_i, za_i = w[ka + i], w[za + i]
+    acc = kj if first else fma(wk, kj, ka_i)
     w[ka + i] = acc
-    w[zs + i] = fma(h, acc if final else kj, w[za + i])
+    w[zs + i] = fma(h, acc if final else kj, za_i)
 
 
 @njit(inline="always")
@@ -129,8 +144,7 @@ def _copy_row(dst, src):
         dst[i] = src[i]
 
 
-@njit(inline="always")
-def _finish_step(lay, w, t, t1, hdt, late, jumped, diverge_limit, band, deadline, usat):
+def finish_step(w, t, t1, hdt, late, jumped, diverge_limit, band, deadline, usat):
     """Status of the new states (rows zs) and metric updates of the lanes still alive.
 
     The effort metrics are of the u the actuator delivers, sat(u) within ``usat``;
@@ -140,8 +154,9 @@ def _finish_step(lay, w, t, t1, hdt, late, jumped, diverge_limit, band, deadline
     diverged > angle > rail: a singular law causes whatever else fails in
     that step); a lane that fails keeps its step-start state and metrics.
     Loops run row by row so that each one vectorises.  Returns the number of
-    lanes alive.
+    lanes alive.  Compiled per kernel (:func:`time_loop`).
     """
+    lay = LAY
     L = LANES
     n, nz = lay[N_COORD], lay[NZ]
     za, zs, rok = lay[ZA] * L, lay[ZS] * L, lay[ROK] * L
@@ -287,9 +302,7 @@ def _lane_noise(lay, w, NU, k, noisy):
             w[nr + j * L + p] = NU[s, k, j] if noisy else NU[0, 0, j]
 
 
-@njit(inline="always")
-def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record, traj,
-              idx):  # fmt: skip
+def integrate_unit(w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx):
     """Integrate a unit over steps [k0, k1); stops early once no lane is alive.
 
     A sampled-data law (``period`` > 0 steps) is evaluated at the sampling
@@ -301,10 +314,11 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
     actuator gets the u the law sent ``delay`` samples before
     (:func:`_send_start`, :func:`_send_finish`).
 
+    Compiled per kernel (:func:`time_loop`), with the kernel's :data:`LAY`,
+    :data:`RHS` and :data:`OUTPUT`.
+
     Parameters
     ----------
-    rhs : the generated stage function of the plant x controller pair.
-    output : its u at the stage state, for laws whose u is not a state (else a no-op).
     w : ndarray (total * LANES,), the unit's work row.
     s : int, its scenario.
     inputs, law, limits : the named tuples of :mod:`._interface`
@@ -319,6 +333,7 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
     -------
     int : lanes alive after the last step run.
     """
+    lay, rhs, output = LAY, RHS, OUTPUT
     L = LANES
     za, zs, rok, alive = lay[ZA] * L, lay[ZS] * L, lay[ROK] * L, lay[ALIVE] * L
     # Values, not literals: every stage (and a sample) calls one compiled rhs.
@@ -330,19 +345,22 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
     dt6 = dt / 6.0
     held = period > 0
     delayed = delay > 0
+    # first and final as values: one compiled rhs, which branches on them once per stage,
+    # not per lane (generate.STAGE_VARIANTS).  As literals, each (first, final) pair compiled
+    # a whole rhs of its own.
+    yes, no = unliteral(True), unliteral(False)
     nl = idx.shape[0]  # LANES, as a value the compiler cannot fold (see all_small)
     noisy = NU.shape[0] > 1 or NU.shape[1] > 1
     n_alive = 0
     for p in range(L):
         n_alive += 1 if w[alive + p] > 0.0 else 0
-    packed = lay[PACKED]  # lanes of their own scenarios: their disturbance and noise rows
     for k in range(k0, k1):
         if n_alive == 0:
             break
         t = k * dt
         t1 = (k + 1) * dt
         nu = NU[s, k] if noisy else NU[0, 0]
-        if packed:
+        if PACKED_LANES:
             _lane_noise(lay, w, NU, k, noisy)
         for p in range(L):
             w[rok + p] = 1.0
@@ -355,47 +373,43 @@ def step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, re
             if delayed:
                 _send_start(lay, w, delay)
             _copy_rows(w, zs, za, lay[NZ])
-            # hold: False, as a value (not held) rather than a constant, so that this call
-            # shares the first stage's compiled rhs instead of compiling one of its own.
-            # first and final stay literals: each (first, final) pair is compiled apart, with
-            # its dead branches gone (as values, the kernel ran 50 % longer).
-            if packed:
+            # hold: False, as a value (not held), like first and final: every call of rhs
+            # shares one compiled stage function.
+            if PACKED_LANES:
                 _lane_disturbance(lay, w, D, 2 * k)
-            rhs(w, True, 1.0, 0.0, False, t, D[s, 2 * k], nu, cst_s, measured, tol, usat, rlim,
+            rhs(w, yes, 1.0, 0.0, no, t, D[s, 2 * k], nu, cst_s, measured, tol, usat, rlim,
                 not held, delayed, nl)  # fmt: skip
             if delayed:
                 _send_finish(lay, w)
-            if lay[U_ROW] >= lay[N_RATES]:  # a computed u: held from t on
+            if COMPUTED_U:  # held from t on
                 _copy_rows(w, za + lay[U_ROW] * L, lay[UH] * L, 1)
             _jump(lay, w, usat)
         # RK4 with the reference's stage times and operation order.
         _copy_rows(w, zs, za, lay[NZ])
         d1, d2, d3 = D[s, 2 * k], D[s, 2 * k + 1], D[s, 2 * k + 2]
-        if packed:
+        if PACKED_LANES:
             _lane_disturbance(lay, w, D, 2 * k)
-        rhs(w, True, 1.0, hdt, False, t, d1, nu, cst_s, measured, tol, usat, rlim, held,
+        rhs(w, yes, 1.0, hdt, no, t, d1, nu, cst_s, measured, tol, usat, rlim, held,
             delayed, nl)  # fmt: skip
-        if packed:
+        if PACKED_LANES:
             _lane_disturbance(lay, w, D, 2 * k + 1)
-        rhs(w, False, 2.0, hdt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
+        rhs(w, no, 2.0, hdt, no, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
             delayed, nl)  # fmt: skip
-        rhs(w, False, 2.0, dt, False, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
+        rhs(w, no, 2.0, dt, no, t + hdt, d2, nu, cst_s, measured, tol, usat, rlim, held,
             delayed, nl)  # fmt: skip
-        if packed:
+        if PACKED_LANES:
             _lane_disturbance(lay, w, D, 2 * k + 2)
-        rhs(w, False, 1.0, dt6, True, t + dt, d3, nu, cst_s, measured, tol, usat, rlim, held,
+        rhs(w, no, 1.0, dt6, yes, t + dt, d3, nu, cst_s, measured, tol, usat, rlim, held,
             delayed, nl)  # fmt: skip
         # u at t + dt as the next step's first stage sees it: with its sample of the noise.
-        if packed:
+        if PACKED_LANES:
             _lane_noise(lay, w, NU, k + 1, noisy)
         output(w, t1, NU[s, k + 1] if noisy else nu, cst_s, held, nl)
         if record:
             _record_signals(lay, w, s, k, traj, idx)
         late = 1.0 if t >= late0 else 0.0
         jumped = sample and k > 0  # at k = 0 nothing was delivered before
-        n_alive = _finish_step(
-            lay, w, t, t1, hdt, late, jumped, diverge_limit, band, deadline, usat
-        )
+        n_alive = FINISH_STEP(w, t, t1, hdt, late, jumped, diverge_limit, band, deadline, usat)
         if record:
             _record_states(lay, w, s, k + 1, traj, idx)
     return n_alive
@@ -530,8 +544,7 @@ def store_lane(lay, w, p, s, e, z_out, met_out, code_out, tfail_out):
     tfail_out[s, e] = w[lay[T_FAIL] * L + p]
 
 
-@njit(inline="always")
-def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, code_out, tfail_out):
+def compact_units(W, Wn, idx, idxn, us, usn, n_alive, U, out):
     """Pack the surviving lanes of units [0, U), per scenario, into as few units as possible.
 
     Units are grouped by scenario, in order.  Nothing happens unless some
@@ -539,12 +552,13 @@ def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, co
     lanes are written out, survivors are copied, in their order, into units
     built in Wn (idxn, usn), the last unit of a scenario padded with copies of
     its first lane (never alive, idx -1), and the result copied back to W,
-    idx, us.
+    idx, us.  Compiled per kernel (:func:`time_loop`).
 
     Returns
     -------
     int : the number of units now.
     """
+    lay = LAY
     L = LANES
     alive = lay[ALIVE]
     need = 0
@@ -564,8 +578,7 @@ def compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out, co
         if fill > 0 and usn[nu] != s:
             _pad(Wn, idxn, nu, fill, alive, n_rows)
             nu, fill = nu + 1, 0
-        nu, fill = _pack_lanes(lay, W, u, s, idx, Wn, idxn, usn, nu, fill,
-                               (z_out, met_out, code_out, tfail_out))  # fmt: skip
+        nu, fill = _pack_lanes(lay, W, u, s, idx, Wn, idxn, usn, nu, fill, out)
     if fill > 0:
         _pad(Wn, idxn, nu, fill, alive, n_rows)
         nu += 1
@@ -626,18 +639,21 @@ def new_state(lay, U: int, compact: bool, delay: int = 0) -> State:
                  np.zeros(U, np.int64))  # fmt: skip
 
 
-@njit(inline="always")
-def _start_unit(output, lay, w, idx_u, s, lo, m, inputs, limits, record, traj):
-    """Build unit row w at t = 0: candidates [lo, lo + m) of scenario s (:func:`init_unit`)."""
+def start_unit(w, idx_u, s, lo, m, inputs, limits, record, traj):
+    """Build unit row w at t = 0: candidates [lo, lo + m) of scenario s (:func:`init_unit`).
+
+    Compiled per kernel (:func:`time_loop`).
+    """
+    lay, output = LAY, OUTPUT
     L = LANES
     x0, cst, NU, lanes = inputs.x0, inputs.cst, inputs.NU, inputs.lanes
     lim_angle, lim_rail, last_out0 = limits.lim_angle, limits.lim_rail, limits.last_out0
     za, zs, u_row = lay[ZA] * L, lay[ZS] * L, lay[U_ROW] * L
     noisy = NU.shape[0] > 1 or NU.shape[1] > 1
     init_unit(lay, w, idx_u, s, lo, m, x0, lanes, lim_angle, lim_rail, last_out0, cst)
-    if lay[U_ROW] >= lay[N_RATES]:  # u is computed from the state: u(0) too
+    if COMPUTED_U:  # u(0) too
         _copy_rows(w, zs, za, lay[NZ])
-        if lay[PACKED]:
+        if PACKED_LANES:
             _lane_noise(lay, w, NU, 0, noisy)
         output(w, 0.0, NU[s, 0] if noisy else NU[0, 0], cst[s], False, idx_u.shape[0])
         _copy_rows(w, za + u_row, zs + u_row, 1)
@@ -645,9 +661,12 @@ def _start_unit(output, lay, w, idx_u, s, lo, m, inputs, limits, record, traj):
         _record_states(lay, w, s, 0, traj, idx_u)
 
 
-@njit(inline="always")
-def _store_unit(lay, w, idx_u, s, out):
-    """Write every real lane of unit row w (scenario s) to the outputs."""
+def store_unit(w, idx_u, s, out):
+    """Write every real lane of unit row w (scenario s) to the outputs.
+
+    Compiled per kernel (:func:`time_loop`).
+    """
+    lay = LAY
     z_out, met_out, code_out, tfail_out = out
     for p in range(LANES):
         if idx_u[p] >= 0:
@@ -665,21 +684,22 @@ def _lock(sched):
         pass
 
 
-@njit(inline="always")
-def merge_group(lay, state, sched, U, best, out):
+def merge_group(state, sched, U, best, out):
     """Pack the survivors of the ready units at unit ``best``'s step and scenario.
 
     Called under the schedule's lock.  The group's failed lanes are written
     out and its survivors, in unit then lane order, fill as few of its units
     as possible (the lowest-numbered ones; the rest are done), as
     :func:`compact_units` packs a scenario.  Lanes never interact, so which
-    units meet here does not change any result.
+    units meet here does not change any result.  Compiled per kernel
+    (:func:`time_loop`).
 
     Returns
     -------
     (int, int) : the group's first unit (now to be taken), and 1 if it
     shrank, else 0.
     """
+    lay = LAY
     W, Wn, idx, idxn, us, usn, n_alive = state
     L = LANES
     status, step = sched[2 : 2 + U], sched[2 + U : 2 + 2 * U]
@@ -783,9 +803,8 @@ def _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, 
         unlock(sched)
 
 
-@njit(inline="always")
-def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k0, k1,
-              sched, inputs, dt, n_steps, law, limits, compact, record, traj, out):  # fmt: skip
+def run_units(units, state, U, k0, k1, sched, inputs, dt, n_steps, law, limits, compact, record,
+              traj, out):  # fmt: skip
     """Integrate work units [0, U) of ``state`` over steps [k0, k1).
 
     ``state``: the work arrays (:func:`new_state`).  At k0 = 0 the units are
@@ -801,13 +820,13 @@ def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k
       share the units over the whole horizon, span by span
       (:func:`_run_shared`; k0, k1 are 0 and n_steps).
 
-    See :func:`step_unit`, :func:`store_lane` and :func:`compact_units`.
+    See :func:`integrate_unit`, :func:`store_lane` and :func:`compact_units`.
     Recording (``record``, into ``traj``) needs ``compact`` False.
+
+    Compiled per kernel (:func:`time_loop`), with the kernel's functions.
 
     Parameters
     ----------
-    rhs, integrate, start, store, pack, merge : the kernel's functions
-        (:func:`time_loop`).
     units, state, inputs, law, limits, out : the named tuples of
         :mod:`._interface` (``Units``, ``State``, ``Inputs``, ``Law``,
         ``KernelLimits``, ``Outputs``).
@@ -817,6 +836,8 @@ def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k
     (int, int) : the units live afterwards (0 when shared), and the
     compactions made.
     """
+    lay, rhs, integrate, start, store = LAY, RHS, INTEGRATE, START, STORE
+    pack, merge = PACK, MERGE
     if sched.shape[0] > 0:
         shrank = _run_shared(integrate, merge, start, store, units, state, U, sched, inputs, dt,
                              n_steps, law, limits, record, traj, out)  # fmt: skip
@@ -854,7 +875,8 @@ def run_units(rhs, integrate, start, store, pack, merge, lay, units, state, U, k
                 s = us[u]
                 _copy_rows(w, zs, za, lay[NZ])
                 nu = NU[s, n_steps] if noisy else NU[0, 0]
-                rhs(w, True, 1.0, 0.0, False, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
+                yes, no = unliteral(True), unliteral(False)
+                rhs(w, yes, 1.0, 0.0, no, n_steps * dt, D[s, 2 * n_steps], nu, cst[s],
                     measured, tol, usat, rlim, period > 0, delay > 0, idx[u].shape[0])  # fmt: skip
                 _record_signals(lay, w, s, n_steps, traj, idx[u])
         for u in range(n_units):
@@ -883,41 +905,43 @@ def _compiled_in(module: str, fn):
     return inner(fn)
 
 
-def time_loop(lay: tuple, rhs, output, module: str) -> tuple:
-    """The functions of one kernel's time loop, with its layout and stage functions bound.
+def time_loop(lay: tuple, rhs, output, module: str):
+    """The kernel's time loop, compiled with its layout and stage functions as constants.
 
-    ``lay`` (the layout tuple) and the stage functions ``rhs`` and ``output``
-    are closed over, so numba takes them as compile-time constants, as it
-    does a module global: the layout's row offsets are literals in the lane
-    loops, which then vectorise without alias checks.  A unit's steps, its
-    start and store and the two compactions are functions of their own, each
-    compiled once for the kernel; the kernel's ``run`` calls them through
-    :func:`run_units`.  Inlining them all into one function instead took most
-    of a kernel's compile time (about 35 of 55 s for a pair).  ``module``: the
-    generated kernel module's name, which the functions are compiled under.
+    Each function of the time loop (:func:`finish_step`, :func:`integrate_unit`,
+    :func:`start_unit`, :func:`store_unit`, :func:`compact_units`,
+    :func:`merge_group`, :func:`run_units`) is copied with the kernel's
+    ``lay`` (the layout tuple), ``rhs`` and ``output`` (its stage functions)
+    and the time-loop functions it calls among its globals (:data:`LAY` ...),
+    which numba takes as compile-time constants: the layout's row offsets are
+    literals in the lane loops, which then vectorise without alias checks,
+    and branches on the layout's facts (:data:`PACKED_LANES`,
+    :data:`COMPUTED_U`) are dropped before typing.  Each copy is compiled
+    once for the kernel, as a function of its own, under ``module``, the
+    generated kernel module's name.  Inlining them into their callers instead
+    (numba's ``inline="always"``) copies the callee's IR, at a cost that grows
+    with its blocks times its variables: about a third of a pair's compile.
 
     Returns
     -------
-    (integrate, start, store, pack, merge) : numba dispatchers, the
-    arguments of the same names of :func:`run_units`.
+    numba dispatcher : :func:`run_units` of the kernel, which the generated
+    ``run`` calls.
     """
+    constants = {"LAY": lay, "RHS": rhs, "OUTPUT": output}
+    constants |= {"PACKED_LANES": bool(lay[PACKED]), "COMPUTED_U": lay[U_ROW] >= lay[N_RATES]}
 
-    def integrate(w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, idx):
-        return step_unit(rhs, output, lay, w, s, k0, k1, inputs, dt, law, limits, late0, record,
-                         traj, idx)  # fmt: skip
+    def compiled(fn):
+        return _compiled_in(module, _with_globals(fn, constants))
 
-    def start(w, idx_u, s, lo, m, inputs, limits, record, traj):
-        _start_unit(output, lay, w, idx_u, s, lo, m, inputs, limits, record, traj)
+    constants["FINISH_STEP"] = compiled(finish_step)  # before integrate_unit, which calls it
+    for name, fn in (("INTEGRATE", integrate_unit), ("START", start_unit), ("STORE", store_unit),
+                     ("PACK", compact_units), ("MERGE", merge_group)):  # fmt: skip
+        constants[name] = compiled(fn)
+    return compiled(run_units)
 
-    def store(w, idx_u, s, out):
-        _store_unit(lay, w, idx_u, s, out)
 
-    def pack(W, Wn, idx, idxn, us, usn, n_alive, U, out):
-        z_out, met_out, code_out, tfail_out = out
-        return compact_units(lay, W, Wn, idx, idxn, us, usn, n_alive, U, z_out, met_out,
-                             code_out, tfail_out)  # fmt: skip
-
-    def merge(state, sched, U, best, out):
-        return merge_group(lay, state, sched, U, best, out)
-
-    return tuple(_compiled_in(module, f) for f in (integrate, start, store, pack, merge))
+def _with_globals(fn, constants: dict):
+    """A copy of the function ``fn`` that sees ``constants`` among its globals."""
+    out = types.FunctionType(fn.__code__, {**fn.__globals__, **constants}, fn.__name__)
+    out.__qualname__, out.__doc__ = fn.__qualname__, fn.__doc__
+    return out

@@ -27,7 +27,7 @@ the law's own states do not move; its sample (``hold`` False) also stores u
 and the law's rates in the rows ``uh`` and ``rh``.  Under a computation delay
 (``delayed``) with measured accelerations, the accelerations of every stage are
 those under the u in ``uh``, which the time loop sets to the u the actuator
-has (:func:`~smctune.simulate.compiled._loop.step_unit`).  The two-model (mismatch)
+has (:func:`~smctune.simulate.compiled._loop.integrate_unit`).  The two-model (mismatch)
 kernel evaluates the law's nominal model at the measured states
 XM = x + nu (the sensors' noise of the step, 0 when exact), with trig terms
 of its own, and the true plant at x.
@@ -94,7 +94,6 @@ from smctune.simulate.compiled._loop import (  # noqa: F401
     inner,
     no_output,
     rk4_store,
-    run_units,
     time_loop,
 )
 from smctune.simulate.compiled._ops import exp, fma, sign, tanh  # noqa: F401
@@ -112,16 +111,27 @@ PACKED = {packed}
 
 '''
 
-RUN_SOURCE = '''integrate, start, store, pack, merge = time_loop(LAYOUT, rhs, {output}, __name__)
+RUN_SOURCE = '''run_units = time_loop(LAYOUT, rhs, {output}, __name__)
 
 
 @njit(nogil=True, error_model="numpy", cache=True)
 def run(units, state, U, k0, k1, sched, inputs, dt, n_steps, law, limits, compact, record, traj,
         out):
     """Integrate work units over steps [k0, k1) (smctune.simulate.compiled._loop.run_units)."""
-    return run_units(rhs, integrate, start, store, pack, merge, LAYOUT, units, state, U, k0, k1,
-                     sched, inputs, dt, n_steps, law, limits, compact, record, traj, out)
+    return run_units(units, state, U, k0, k1, sched, inputs, dt, n_steps, law, limits, compact,
+                     record, traj, out)
 '''
+
+
+# The stage's last loop (its rates into the RK4 sums) once per kind of stage, the flags
+# literals in each copy: the first stage (which also records the step's signals unless
+# the law is held), the last, and the two between.  So the stage function is compiled
+# once, with no per-lane select on the flags.
+STAGE_VARIANTS = (
+    ("first", {"first": "True", "final": "False"}),
+    ("final", {"first": "False", "final": "True", "fresh": "False"}),
+    (None, {"first": "False", "final": "False", "fresh": "False"}),
+)
 
 
 def _sym(name):
@@ -439,6 +449,7 @@ class _PairKernel:
             stores.append((2 * n + k, f"(0.0 if hold else R_{name})"))
         for row, rate in sorted(stores, key=lambda t: t[0]):
             loop.tail.append(f"rk4_store(w, {row}, p, {rate}, za, zs, ka, first, wk, h, final)")
+        loop.variants = STAGE_VARIANTS
         loop.tail_reads = {X[2 * i + 1] for i in range(n)} | set(self.AT)
         loop.tail_reads |= {_sym(f"R_{name}") for name in sig.states}
         if self.controller.control_state is None:
