@@ -123,11 +123,9 @@ def rk4_store(w, j, p, kj, za, zs, ka, first, wk, h, final):
     are fused multiply-adds (one rounding).
     """
     i = j * LANES + p
-    # Loads before the selects: a load under a runtime condition keeps the loop scalar.
-    ka_i, za_i = w[ka + i], w[za + i]
-    acc = kj if first else fma(wk, kj, ka_i)
+    acc = kj if first else fma(wk, kj, w[ka + i])
     w[ka + i] = acc
-    w[zs + i] = fma(h, acc if final else kj, za_i)
+    w[zs + i] = fma(h, acc if final else kj, w[za + i])
 
 
 @njit(inline="always")
