@@ -334,7 +334,6 @@ def integrate_unit(w, s, k0, k1, inputs, dt, law, limits, late0, record, traj, i
     lay, rhs, output = LAY, RHS, OUTPUT
     L = LANES
     za, zs, rok, alive = lay[ZA] * L, lay[ZS] * L, lay[ROK] * L, lay[ALIVE] * L
-    # Values, not literals: every stage (and a sample) calls one compiled rhs.
     cst, D, NU = inputs.cst, inputs.D, inputs.NU
     cst_s = cst[s]
     measured, tol, usat, rlim, period, delay = law
