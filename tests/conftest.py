@@ -79,6 +79,10 @@ SLOW = {
 ROTATED = {
     "test_parity_for_every_disturbance": ("kind", ("constant", "held", "none", "smooth")),
     "test_parity_with_saturation_rate_limit_and_a_sampled_law_or_noise": ("noise", (False, True)),
+    "test_parity_with_model_accelerations_perturbed_plants_and_drawn_x0": (
+        "measurement",
+        ("measured", "model"),
+    ),
 }
 
 

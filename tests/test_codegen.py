@@ -82,7 +82,7 @@ def test_cache_finds_text_by_declaration_and_file_by_compiled_code(tmp_path, mon
 
         return make
 
-    files = lambda: sorted((tmp_path / "generated").glob("smctune_gen_probe_*.py"))  # noqa: E731
+    files = lambda: sorted((tmp_path / "generated").glob("smctune_gen_*.py"))  # noqa: E731
     a = cache.load_generated("probe", cache.digest(["one"]), build("VALUE = 42\n"))
     b = cache.load_generated("probe", cache.digest(["one"]), build("VALUE = 42\n"))
     assert a is b and a.VALUE == 42 and len(built) == 1  # a known declaration: nothing generated
@@ -95,6 +95,39 @@ def test_cache_finds_text_by_declaration_and_file_by_compiled_code(tmp_path, mon
     d = cache.load_generated("probe", cache.digest(["three"]), build("VALUE = 42\n"), ["helper"])
     e = cache.load_generated("probe", cache.digest(["four"]), build("VALUE = 43\n"))
     assert d is not a and e.VALUE == 43 and len(files()) == 3
+
+
+def test_texts_differing_in_docstrings_alone_share_a_file_not_a_compiled_key(tmp_path, monkeypatch):
+    """Another pair's kernel of the same code (its docstring names the pair) loads the same
+    module, so it is compiled once; its compiled key, which a table's provenance records of the
+    text as written, stays its own."""
+    monkeypatch.setenv("SMCTUNE_CACHE_DIR", str(tmp_path))
+    lqr = '"""Kernel of \'lqr\'."""\nVALUE = 42  # u = -K x\n'
+    sf = '"""Kernel of \'sf\'."""\nVALUE = 42\n'
+    a = cache.load_generated("kernel_lqr", cache.digest(["lqr"]), lambda: lqr, ["helper"])
+    b = cache.load_generated("kernel_sf", cache.digest(["sf"]), lambda: sf, ["helper"])
+    assert a is b and len(list((tmp_path / "generated").glob("smctune_gen_*.py"))) == 1
+    keys = [cache.compiled_key(n, cache.digest([n[7:]]), lambda: 1 / 0, ["helper"])
+            for n in ("kernel_lqr", "kernel_sf")]  # fmt: skip
+    assert keys == [cache.digest([lqr, "helper"]), cache.digest([sf, "helper"])]
+    other = cache.load_generated("kernel_x", cache.digest(["x"]), lambda: sf.replace("42", "43"))
+    assert other is not a and other.VALUE == 43
+
+
+def test_the_linear_families_share_each_plants_kernels():
+    """lqr in either form and sf all apply u = -K x: their kernels are one text but for the
+    docstring, so the cache compiles a plant's linear kernel once, not three times."""
+    from smctune.controllers import make_controller
+    from smctune.plants import make_plant
+    from smctune.simulate.compiled._driver import kernel_for
+
+    plant = make_plant("cartpole")
+    linear = [make_controller("lqr"), make_controller("lqr", weights="cholesky"),
+              make_controller("sf")]  # fmt: skip
+    for mismatch in (False, True):
+        kernels = {id(kernel_for(plant, c, mismatch)) for c in linear}
+        assert len(kernels) == 1
+    assert kernel_for(plant, make_controller("smc")) is not kernel_for(plant, linear[0])
 
 
 def test_a_process_first_call_of_a_kernel_holds_its_compile_lock(tmp_path):

@@ -276,7 +276,10 @@ def test_parity_for_every_disturbance(plant, controller, kind):
         assert ok.any()  # the stabilising designs survive near the equilibrium
 
 
-def test_parity_with_model_accelerations_perturbed_plants_and_drawn_x0(plant, controller):
+@pytest.mark.parametrize("measurement", ["measured", "model"])
+def test_parity_with_model_accelerations_perturbed_plants_and_drawn_x0(
+    plant, controller, measurement
+):
     """Model mismatch (the law's nominal model, three true plants) and per-scenario x0."""
     gains = gains_for(plant, controller, seed=1)
     pert = perturbation(plant)
@@ -285,9 +288,8 @@ def test_parity_with_model_accelerations_perturbed_plants_and_drawn_x0(plant, co
                        initial_half_widths=widths)  # fmt: skip
     assert len(set(sc.params)) == 3 and sc.mismatch
     assert len({tuple(x) for x in sc.initial_states}) == 3
-    for measurement in ("measured", "model"):
-        ok = assert_parity(plant, controller, gains, sc, ControllerOptions(measurement))
-        assert ok.any()
+    ok = assert_parity(plant, controller, gains, sc, ControllerOptions(measurement))
+    assert ok.any()
 
 
 def test_statuses_cover_the_failures_and_limits_are_honoured():

@@ -157,7 +157,13 @@ def test_a_sampled_law_approaches_the_continuous_one_as_its_period_shrinks():
     assert 1.4 < gaps[0] / gaps[1] < 2.9 and 1.4 < gaps[1] / gaps[2] < 2.9
 
 
-@pytest.mark.parametrize("engine", [reference, compiled], ids=["reference", "compiled"])
+# The reference engine's four runs take 11 s: `make test` runs them; the inner loop keeps the
+# compiled engine's, and the reference's noise in its parity tests.
+@pytest.mark.parametrize(
+    "engine",
+    [pytest.param(reference, id="reference", marks=pytest.mark.slow), compiled],
+    ids=["reference", "compiled"],
+)
 def test_noise_reaches_the_law_and_zero_noise_is_exact(engine):
     plant, asmc, gains, sc = _dipc_asmc()
     exact = engine(plant, asmc, gains, sc)

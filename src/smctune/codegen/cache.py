@@ -1,24 +1,31 @@
 """The on-disk cache of generated modules, keyed on what is compiled.
 
-Two keys, so that a cached load reads no generator and a change that
+Three keys, so that a cached load reads no generator, and a change that
 compiles to the same code recompiles nothing:
 
 1. the *declaration key*, a digest of the code the text is generated from
-   (the generator's, the definition's, package versions), finds the text
+   (the generator's, the definition's, package versions), finds the other two
    through an index entry ``<cache>/generated/index/<name>_<key>``;
-2. the *compiled key*, a digest of the generated text and of the code it
-   runs with (the helpers a kernel inlines), names the module file
-   ``<cache>/generated/smctune_gen_<name>_<compiled key>.py``.
+2. the *compiled key*, a digest of the generated text as written and of the
+   code it runs with (the helpers a kernel inlines): what a docs table's
+   provenance records of a kernel (:mod:`smctune.analysis.provenance`);
+3. the *file key*, the same digest of the text's :func:`code_of` (no comments,
+   no docstrings), names the module file
+   ``<cache>/generated/smctune_gen_<file key>.py``.  Texts that differ only in
+   their docstrings share one file and its machine code: the kernels of
+   ``lqr`` in either form and of ``sf`` (all u = -K x) name their pair in the
+   docstring alone, so a plant's linear kernels are compiled once.  The file
+   holds the text of whichever declaration wrote it first.
 
 A file is written once and never rewritten: numba keeps its compiled code
 beside the file (``__pycache__``), keyed on the file's timestamp, so a
 second process, or a second test session, loads machine code.  When a
 declaration key misses (its code changed), the text is generated again; if
-it and its helpers are the same as before, the file is already there and
-nothing is compiled.
+it and its helpers compile to the same code as before, the file is already
+there and nothing is compiled.
 
 Code is digested as its syntax tree without docstrings (:func:`code_of`):
-comments, docstrings and layout change no key.
+comments, docstrings and layout change no file key.
 
 The folder is ``$SMCTUNE_CACHE_DIR``, else ``$XDG_CACHE_HOME/smctune``, else
 ``~/.cache/smctune``.  Files are written atomically, so processes that
@@ -155,6 +162,28 @@ def compile_lock(module: ModuleType):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def _keys(
+    name: str, key: str, build: Callable[[], str], runs_with: Sequence[str]
+) -> tuple[str, Path]:
+    """The compiled key and the module file of the generated module ``name`` for the
+    declaration ``key``: found through the index, or made by generating the text
+    (``build``), which is then written to its file if no text of the same code was.
+    """
+    root = cache_root() / "generated"
+    entry = root / "index" / f"{name}_{key}"
+    known = entry.read_text(encoding="utf-8").split() if entry.exists() else []
+    if len(known) == 2 and (root / f"smctune_gen_{known[1]}.py").exists():
+        return known[0], root / f"smctune_gen_{known[1]}.py"
+    text = build()
+    compiled = digest([text, *runs_with])
+    file_key = digest([code_of(text), *runs_with])
+    path = root / f"smctune_gen_{file_key}.py"
+    if not path.exists():  # never rewritten: numba's cache keys on the file's timestamp
+        write_text(path, text, durable=False)
+    write_text(entry, f"{compiled} {file_key}\n", durable=False)
+    return compiled, path
+
+
 def compiled_key(
     name: str, key: str, build: Callable[[], str], runs_with: Sequence[str] = ()
 ) -> str:
@@ -164,17 +193,7 @@ def compiled_key(
     is then written to its file; nothing is imported or compiled.  Arguments
     as :func:`load_generated`'s.
     """
-    root = cache_root() / "generated"
-    entry = root / "index" / f"{name}_{key}"
-    compiled = entry.read_text(encoding="utf-8").strip() if entry.exists() else ""
-    if not compiled or not (root / f"smctune_gen_{name}_{compiled}.py").exists():
-        text = build()
-        compiled = digest([text, *runs_with])
-        path = root / f"smctune_gen_{name}_{compiled}.py"
-        if not path.exists():  # never rewritten: numba's cache keys on the file's timestamp
-            write_text(path, text, durable=False)
-        write_text(entry, compiled + "\n", durable=False)
-    return compiled
+    return _keys(name, key, build, runs_with)[0]
 
 
 def load_generated(
@@ -193,14 +212,14 @@ def load_generated(
         Makes the module's source; called only when ``key`` is not indexed.
     runs_with : sequence of str
         The code the generated module is compiled with (e.g. :func:`package_code`
-        of the helpers a kernel inlines); with the text, it makes the compiled key.
+        of the helpers a kernel inlines); with the text, it makes the compiled
+        and the file keys.
     """
-    root = cache_root() / "generated"
-    compiled = compiled_key(name, key, build, runs_with)
-    modname = f"smctune_gen_{name}_{compiled}"
+    path = _keys(name, key, build, runs_with)[1]
+    modname = path.stem
     if modname in sys.modules:
         return sys.modules[modname]
-    spec = importlib.util.spec_from_file_location(modname, root / f"{modname}.py")
+    spec = importlib.util.spec_from_file_location(modname, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[modname] = module
     try:
