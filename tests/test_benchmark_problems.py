@@ -38,7 +38,11 @@ def _igd(problem, algorithm, generations=GENERATIONS) -> float:
     return float(IGD(problem.pareto_front()).do(result.F))
 
 
-@pytest.fixture(scope="module", params=PROBLEMS)
+# `make test` runs every problem; the inner loop keeps zdt1 (each problem costs about 7 s).
+@pytest.fixture(
+    scope="module",
+    params=[PROBLEMS[0], *(pytest.param(p, marks=pytest.mark.slow) for p in PROBLEMS[1:])],
+)
 def case(request):
     problem = get_problem(request.param)
     return problem, _igd(problem, NSGA2(pop_size=P))

@@ -93,7 +93,14 @@ def _dipc_asmc(t_final=1.0):
     return plant, CONTROLLERS["asmc"](), gains, scenarios_for(plant, "smooth", t_final=t_final)
 
 
-@pytest.mark.parametrize("engine", [reference, compiled], ids=["reference", "compiled"])
+# The behaviour of saturation, rate limit and noise on each engine. The reference's long runs
+# (3-11 s each) are left to `make test`; the inner loop keeps the compiled engine's, and
+# meets the reference's saturation, rate limit and noise in the parity tests below.
+BEHAVIOUR_ENGINES = [pytest.param(reference, id="reference", marks=pytest.mark.slow),
+                     pytest.param(compiled, id="compiled")]  # fmt: skip
+
+
+@pytest.mark.parametrize("engine", BEHAVIOUR_ENGINES)
 def test_saturation_limits_the_delivered_u_not_the_command(engine):
     plant, asmc, gains, sc = _dipc_asmc()
     free = engine(plant, asmc, gains, sc, record=True)
@@ -109,7 +116,7 @@ def test_saturation_limits_the_delivered_u_not_the_command(engine):
         np.testing.assert_array_equal(loose.metrics[name], value, err_msg=name)
 
 
-@pytest.mark.parametrize("engine", [reference, compiled], ids=["reference", "compiled"])
+@pytest.mark.parametrize("engine", BEHAVIOUR_ENGINES)
 def test_the_rate_limit_bounds_every_step_of_u(engine):
     plant, asmc, gains, sc = _dipc_asmc()
     free = engine(plant, asmc, gains, sc)
@@ -157,13 +164,7 @@ def test_a_sampled_law_approaches_the_continuous_one_as_its_period_shrinks():
     assert 1.4 < gaps[0] / gaps[1] < 2.9 and 1.4 < gaps[1] / gaps[2] < 2.9
 
 
-# The reference engine's four runs take 11 s: `make test` runs them; the inner loop keeps the
-# compiled engine's, and the reference's noise in its parity tests.
-@pytest.mark.parametrize(
-    "engine",
-    [pytest.param(reference, id="reference", marks=pytest.mark.slow), compiled],
-    ids=["reference", "compiled"],
-)
+@pytest.mark.parametrize("engine", BEHAVIOUR_ENGINES)
 def test_noise_reaches_the_law_and_zero_noise_is_exact(engine):
     plant, asmc, gains, sc = _dipc_asmc()
     exact = engine(plant, asmc, gains, sc)
