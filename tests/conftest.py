@@ -57,7 +57,7 @@ SLOW = {
     "test_energy_is_conserved_without_input": {"crane", "dipc", "furuta", "tipc"},
     "test_lqr_designs_give_stabilising_surfaces": {"crane", "dipc", "furuta", "tipc"},
     "test_pole_placement_designs_give_stabilising_surfaces": {"dipc", "tipc"},
-    "test_sliding_variable_stays_at_zero_in_the_nominal_case": {"dipc", "furuta", "tipc"},
+    "test_sliding_variable_stays_at_zero_in_the_nominal_case": {"crane", "dipc", "furuta", "tipc"},
     "test_trajectory_metrics_agree_with_accumulated_ones": {"crane", "dipc", "furuta", "tipc"},
     "test_smc_reaches_its_surface_as_designed": OTHER_PLANTS,
     "test_super_twisting_reaches_s_zero_in_finite_time": OTHER_PLANTS,
@@ -65,9 +65,9 @@ SLOW = {
     "test_sf_default_bounds_are_the_central_spread_of_lqr_gains": OTHER_PLANTS,
     "test_sf_applies_minus_K_x_and_its_zero_dynamics_are_the_closed_loops": OTHER_PLANTS,
     "test_asmc_leaves_its_surface_only_when_the_plant_is_not_its_model": OTHER_PLANTS,
-    # Record mode's parity: the inner loop keeps the cart-pole's and the DIPC's pairs (every
-    # pair's kernel stays covered there by its other parity tests).
-    "test_recorded_trajectories_match_the_reference": OTHER_PLANTS,
+    # Record mode's parity: the inner loop keeps the DIPC's pairs (every pair's kernel stays
+    # covered there by its other parity tests).
+    "test_recorded_trajectories_match_the_reference": {"cartpole", *OTHER_PLANTS},
     "test_asmc_boundary_layer_tends_to_the_sign_switch": None,
     "test_model_measurement_also_stabilises_and_differs_under_disturbance": None,
     "test_a_sampled_law_approaches_the_continuous_one_as_its_period_shrinks": None,
