@@ -107,8 +107,9 @@ def test_texts_differing_in_docstrings_alone_share_a_file_not_a_compiled_key(tmp
     a = cache.load_generated("kernel_lqr", cache.digest(["lqr"]), lambda: lqr, ["helper"])
     b = cache.load_generated("kernel_sf", cache.digest(["sf"]), lambda: sf, ["helper"])
     assert a is b and len(list((tmp_path / "generated").glob("smctune_gen_*.py"))) == 1
-    keys = [cache.compiled_key(n, cache.digest([n[7:]]), lambda: 1 / 0, ["helper"])
-            for n in ("kernel_lqr", "kernel_sf")]  # fmt: skip
+    # Known declarations: read from the index, nothing generated (the builder would raise).
+    keys = [cache.compiled_key(f"kernel_{n}", cache.digest([n]), lambda: 1 / 0, ["helper"])
+            for n in ("lqr", "sf")]  # fmt: skip
     assert keys == [cache.digest([lqr, "helper"]), cache.digest([sf, "helper"])]
     other = cache.load_generated("kernel_x", cache.digest(["x"]), lambda: sf.replace("42", "43"))
     assert other is not a and other.VALUE == 43

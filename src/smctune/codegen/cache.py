@@ -172,8 +172,10 @@ def _keys(
     root = cache_root() / "generated"
     entry = root / "index" / f"{name}_{key}"
     known = entry.read_text(encoding="utf-8").split() if entry.exists() else []
-    if len(known) == 2 and (root / f"smctune_gen_{known[1]}.py").exists():
-        return known[0], root / f"smctune_gen_{known[1]}.py"
+    if len(known) == 2:  # an entry of an older form (one key) is a miss
+        path = root / f"smctune_gen_{known[1]}.py"
+        if path.exists():
+            return known[0], path
     text = build()
     compiled = digest([text, *runs_with])
     file_key = digest([code_of(text), *runs_with])
@@ -204,7 +206,8 @@ def load_generated(
     Parameters
     ----------
     name : str
-        A Python identifier naming what is generated (e.g. ``kernel_dipc_asmc``).
+        A Python identifier naming what is generated (e.g. ``kernel_dipc_asmc``): it
+        names the index entry; the file is named by its code, and may be shared.
     key : str
         The declaration key: :func:`digest` of everything the text is generated
         from, ``runs_with`` included.
