@@ -13,6 +13,8 @@ from nbclient import NotebookClient
 from conftest import ASMC_NAMES_N3, ROOT, TABLE2
 from search_helpers import tune, write_tiny
 from smctune.analysis import hypervolume_history, load_run, newest_run, replay, run_reference
+from smctune.archive.lock import RunLock, is_held
+from smctune.archive.rundir import RunDir
 from smctune.cli import main as cli_main
 from smctune.reports import figures as fg
 from smctune.tuning.front import reference_point
@@ -99,6 +101,29 @@ def test_report_replaces_its_own_files(tiny_run, reported, tmp_path):
     assert not stale.exists()
     assert (folder / "gain_set_paper_table2.png").exists()
     assert "pareto[0]" not in (folder / "report.md").read_text()
+
+
+@pytest.mark.subprocess
+def test_a_killed_runs_report_says_it_did_not_finish(tiny_run, tmp_path):
+    """A run killed after its last commit, before it wrote `complete`, leaves a manifest that
+    says `running`. With no process holding its lock, the report calls it interrupted and says
+    how to go on; while a process holds the lock, the run is running."""
+    run = tmp_path / "killed"
+    shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("report"))
+    manifest = json.loads((run / "manifest.json").read_text()) | {"status": "running"}
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    assert RunDir(run).status(manifest) == "interrupted"
+    with RunLock(run):
+        assert is_held(run) and RunDir(run).status(manifest) == "running"
+    assert not is_held(run)
+    assert RunDir(tiny_run).status(RunDir(tiny_run).read_manifest()) == "complete"
+    assert cli_main(["report", str(run), "--members", "knee"]) == 0
+    text = (run / "report" / "report.md").read_text()
+    assert f"run status `interrupted` (it did not finish: `tune --resume {run}` goes on)" in text
+
+
+def test_probing_a_runs_lock_creates_nothing(tmp_path):
+    assert not is_held(tmp_path) and not (tmp_path / ".lock").exists()
 
 
 def _not_a_run(tmp_path):

@@ -13,6 +13,21 @@ from pathlib import Path
 from smctune.errors import RunBusyError
 
 
+def is_held(run_path: str | Path) -> bool:
+    """True while a process (this one included) holds ``<run>/.lock``; probing creates nothing."""
+    try:
+        fd = os.open(Path(run_path) / ".lock", os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # closing the descriptor releases a probe's lock
+    return False
+
+
 class RunLock:
     """Context manager: lock ``<run>/.lock`` or refuse at once."""
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 from smctune import config as config_mod
 from smctune import faults
-from smctune.archive.lock import RunLock
+from smctune.archive.lock import RunLock, is_held
 from smctune.errors import RunBusyError, UserError
 from smctune.files import read_text
 from smctune.io import write_bytes, write_text
@@ -231,6 +231,15 @@ class RunDir:
             f"{self.manifest_path}: corrupt and no intact previous copy ({'; '.join(problems)}); "
             "cannot resume this run"
         )
+
+    def status(self, manifest: dict) -> str:
+        """The run's status now: ``manifest``'s, except that a run it says is ``running`` whose
+        lock no process holds was killed before it could say so, and reads ``interrupted``.
+        """
+        status = manifest.get("status", "?")
+        if status == "running" and not is_held(self.path):
+            return "interrupted"
+        return status
 
     def write_manifest(self, manifest: dict) -> None:
         """Atomically replace the manifest; the old one stays as manifest.prev.json."""

@@ -103,6 +103,8 @@ def _header(run: Run) -> str:
     cfg = run.config
     sc, c, a = cfg.scenario, cfg.constraints, cfg.algorithm
     m = run.manifest
+    status = run.archive.status(m)
+    unfinished = status == "interrupted"
     unit = run.plant.input.unit
     scen = f"{sc.count} scenario{'s' if sc.count > 1 else ''}"
     return "\n".join(
@@ -114,8 +116,9 @@ def _header(run: Run) -> str:
             f"x0 = [{', '.join(f'{v:.4g}' for v in sc.x0)}]. "
             f"Search: {m.get('generations_done', '?')} of {m.get('generations_target', '?')} "
             f"generations of {a.population} (`{a.variant}`, `{a.operators}` operators, seed "
-            f"{a.seed}), run status `{m.get('status', '?')}`"
+            f"{a.seed}), run status `{status}`"
             + (f" ({m['stopped']}: the stall test ended it)" if "stopped" in m else "")
+            + (f" (it did not finish: `tune --resume {run.path}` goes on)" if unfinished else "")
             + f". Objectives {', '.join(f'`{o}`' for o in run.objectives)} "
             f"({cfg.objectives.aggregate} over scenarios); constraints itau ≤ {c.itau_max:g} "
             f"{unit}·s², umax ≤ {c.umax_max:g} {unit}"
